@@ -1,0 +1,1 @@
+//! Test problems with published solutions (filled by the HS collection work).
