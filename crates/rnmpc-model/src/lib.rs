@@ -1,14 +1,35 @@
-pub fn add(left: u64, right: u64) -> u64 {
-    left + right
-}
+//! `rnmpc-model`: what a (robust) NMPC needs to know about a model, and its derivatives.
+//!
+//! A model is written **once**, generic over a [`Scalar`] type, and every derivative the
+//! optimiser and the sensitivity analysis need comes from forward-mode automatic
+//! differentiation (the `num-dual` crate) by evaluating the same code on dual numbers:
+//!
+//! * [`Dynamics`]: discrete dynamics with a disturbance, `x+ = f(x, u, d)`;
+//!   [`ContinuousDynamics`] plus the [`Rk4`] combinator give one.
+//! * [`StageCost`] `l(x, u; r)`, [`TerminalCost`] `T(x; r)` (with the stage's reference
+//!   `r`), and [`InequalityConstraints`] `h(x, u) <= 0`.
+//! * [`ad`]: gradients, Jacobians and Hessians of anything written over [`Scalar`]; these
+//!   routines are themselves generic over the scalar, so they nest: the Hessian of a
+//!   function that uses `df/dx` (third derivatives of `f`) is one call
+//!   ([`covariance`] is the case robust MPC needs).
+//! * [`unicycle`], [`tracking`], [`obstacles`]: the wheeled mobile robot's model, the
+//!   quadratic tracking cost and the elliptic obstacle constraints of the reproduction.
+//!
+//! Nothing here knows about solvers.
+#![deny(missing_docs)]
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+pub mod ad;
+pub mod covariance;
+pub mod linalg;
+pub mod model;
+pub mod obstacles;
+pub mod rk4;
+pub mod scalar;
+pub mod tracking;
+pub mod unicycle;
 
-    #[test]
-    fn it_works() {
-        let result = add(2, 2);
-        assert_eq!(result, 4);
-    }
-}
+pub use model::{
+    ContinuousDynamics, Dims, Dynamics, InequalityConstraints, StageCost, TerminalCost,
+};
+pub use rk4::{Rk4, rk4_step};
+pub use scalar::Scalar;

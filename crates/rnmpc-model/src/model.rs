@@ -1,0 +1,72 @@
+//! The traits that an MPC needs from a model.
+//!
+//! ```text
+//!   discrete dynamics      x+ = f(x, u, d)           x in R^nx, u in R^nu, d in R^nd
+//!   continuous dynamics    xdot = f_c(x, u, d)       (d held constant over a step)
+//!   stage cost             l(x, u; x_ref, u_ref)
+//!   terminal cost          T(x; x_ref)
+//!   inequality constraints h(x, u) <= 0              h in R^nh
+//! ```
+//!
+//! Every evaluation is generic over the [`Scalar`] type so that derivatives come from
+//! automatic differentiation (see [`crate::ad`]). Implementations write their outputs into
+//! caller-owned slices and must not allocate.
+
+use crate::Scalar;
+
+/// Dimensions of a model: states, inputs and disturbances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Dims {
+    /// Number of states `nx`.
+    pub nx: usize,
+    /// Number of inputs `nu`.
+    pub nu: usize,
+    /// Number of disturbance components `nd` (0 for an undisturbed model).
+    pub nd: usize,
+}
+
+impl Dims {
+    /// `nx + nu + nd`: the length of the stacked argument `(x, u, d)`.
+    pub fn total(&self) -> usize {
+        self.nx + self.nu + self.nd
+    }
+}
+
+/// Discrete-time dynamics with a disturbance: `x+ = f(x, u, d)`.
+pub trait Dynamics {
+    /// The model's dimensions.
+    fn dims(&self) -> Dims;
+
+    /// Writes `f(x, u, d)` into `x_next`; slices have lengths `nx, nu, nd, nx`.
+    fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]);
+}
+
+/// Continuous-time dynamics `xdot = f_c(x, u, d)`.
+pub trait ContinuousDynamics {
+    /// The model's dimensions.
+    fn dims(&self) -> Dims;
+
+    /// Writes `f_c(x, u, d)` into `xdot`.
+    fn rate<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], xdot: &mut [S]);
+}
+
+/// A stage cost `l(x, u; x_ref, u_ref)` with the stage's reference as data.
+pub trait StageCost {
+    /// Evaluates the cost.
+    fn stage_cost<S: Scalar>(&self, x: &[S], u: &[S], x_ref: &[f64], u_ref: &[f64]) -> S;
+}
+
+/// A terminal cost `T(x; x_ref)`.
+pub trait TerminalCost {
+    /// Evaluates the cost.
+    fn terminal_cost<S: Scalar>(&self, x: &[S], x_ref: &[f64]) -> S;
+}
+
+/// Inequality constraints `h(x, u) <= 0`.
+pub trait InequalityConstraints {
+    /// Number of rows `nh`.
+    fn count(&self) -> usize;
+
+    /// Writes `h(x, u)` into `h` (length [`InequalityConstraints::count`]).
+    fn eval<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S]);
+}
