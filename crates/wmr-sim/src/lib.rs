@@ -1,14 +1,23 @@
-pub fn add(left: u64, right: u64) -> u64 {
-    left + right
-}
+//! `wmr-sim`: the wheeled mobile robot of the reproduction, as a simulator.
+//!
+//! * [`reference`]: the figure-eight (lemniscate of Gerono) with its continuous heading,
+//!   speed and turn rate, all analytic;
+//! * [`plant`]: the real system `x+ = f_d(x, u + v (d1, d2)) + Ts v (0, 0, d2)` with
+//!   Gaussian `d1, d2` drawn from a seeded ChaCha stream ([`noise`]);
+//! * [`cost`]: the RL baseline cost `L(s, a) = l(s, a) + w' max(0, h(s))`, and [`laps`]:
+//!   per-lap bookkeeping (320 steps a lap);
+//! * [`scenario`]: the [`Scenario`] type, loaded from RON and validated, the single source
+//!   of every number of the shipped study (`scenarios/wmr_paper.ron`).
+//!
+//! The robot's model itself (the unicycle with disturbances, the tracking cost, the
+//! obstacles) lives in `rnmpc-model`, so that an MPC can use it without the simulator.
+#![deny(missing_docs)]
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+pub mod cost;
+pub mod laps;
+pub mod noise;
+pub mod plant;
+pub mod reference;
+pub mod scenario;
 
-    #[test]
-    fn it_works() {
-        let result = add(2, 2);
-        assert_eq!(result, 4);
-    }
-}
+pub use scenario::{Scenario, ScenarioError};

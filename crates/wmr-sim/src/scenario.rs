@@ -1,0 +1,591 @@
+//! The study's configuration: every number of the reproduction, in one RON file.
+//!
+//! `scenarios/wmr_paper.ron` holds the defaults of the project's spec (plant, reference,
+//! obstacles, costs, robust-MPC options, the initial `theta`, learning settings, seeds).
+//! [`Scenario::from_ron_str`] parses (reporting line and column of a malformed file) and
+//! [`Scenario::validate`] rejects inconsistent values with the name of the field.
+//!
+//! `theta` is stored structured ([`ThetaSpec`]); [`ThetaSpec::to_canonical`] flattens it
+//! in the spec's canonical order
+//! `[M (3x3 row-major) | dbar_0..dbar_{N-1} | Lambda upper triangle | sigma_1..sigma_N]`.
+
+use std::path::Path;
+
+use rnmpc_model::linalg::symmetric_eigenvalues;
+use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
+use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
+use rnmpc_model::unicycle::DisturbedUnicycle;
+use serde::{Deserialize, Serialize};
+
+use crate::cost::BaselineCost;
+use crate::noise::NoiseLevels;
+use crate::plant::Plant;
+use crate::reference::FigureEight;
+
+/// What can go wrong loading a scenario.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario file `{path}`: {source}")]
+    Io {
+        /// The path.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The text is not a valid scenario (syntax, unknown or missing field, wrong type).
+    #[error("{origin}:{line}:{column}: {message}")]
+    Parse {
+        /// File name or `<string>`.
+        origin: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// RON's description (names the field where one is involved).
+        message: String,
+    },
+    /// A value is out of its domain.
+    #[error("invalid scenario: `{field}` {reason}")]
+    Invalid {
+        /// Dotted path of the field, e.g. `obstacles[1].radii[0]`.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The figure-eight reference.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceSpec {
+    /// Centre `(cx, cy)` [m].
+    pub center: [f64; 2],
+    /// Amplitudes `(a, b)` [m] of `px = cx + a sin(w0 t)`, `py = cy + b sin(2 w0 t)`.
+    pub amplitude: [f64; 2],
+    /// Samples per lap.
+    pub lap_steps: usize,
+}
+
+/// An elliptic obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Centre [m].
+    pub center: [f64; 2],
+    /// Semi-axes [m], positive.
+    pub radii: [f64; 2],
+}
+
+/// Hard input bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputBounds {
+    /// Lower bounds `(v, omega)`.
+    pub lower: [f64; 2],
+    /// Upper bounds `(v, omega)`.
+    pub upper: [f64; 2],
+}
+
+/// Quadratic tracking weights (diagonals) and the discount.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CostSpec {
+    /// Diagonal of `Q`.
+    pub state_weights: [f64; 3],
+    /// Diagonal of `R`.
+    pub input_weights: [f64; 2],
+    /// Diagonal of `Q_f`.
+    pub terminal_weights: [f64; 3],
+    /// Discount `gamma` in `(0, 1]`, in the MPC cost and the TD target.
+    pub discount: f64,
+    /// RL baseline violation weights `w` (one per obstacle).
+    pub violation_weights: Vec<f64>,
+    /// MPC l1 slack weights on stages `0..N-1` (one per obstacle).
+    pub slack_weights: Vec<f64>,
+    /// MPC l1 slack weights on the terminal stage (one per obstacle).
+    pub terminal_slack_weights: Vec<f64>,
+}
+
+/// The margin function of the tightened constraints `h + m(sigma) sqrt(b' Sigma b) <= zeta`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Margin {
+    /// `m(sigma) = sqrt(2 sigma)`: the paper's NLP, literally.
+    Paper,
+    /// `m(sigma) = sigma`: the ellipsoid `dx' Sigma^-1 dx <= sigma^2` of the paper's
+    /// probability claim.
+    Radius,
+}
+
+/// The feedback gain `K_k` of the covariance propagation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Feedback {
+    /// Time-varying discrete LQR along the reference, recomputed at every MPC call.
+    Lqr,
+    /// The same gain at every stage, row-major `2 x 3`.
+    Constant([f64; 6]),
+    /// `K = 0`: open-loop propagation.
+    Zero,
+}
+
+/// Options of the approximate robust NMPC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobustSpec {
+    /// Margin function.
+    pub margin: Margin,
+    /// `eps` of the smoothed root `sqrt(b' Sigma b + eps)`, positive.
+    pub sqrt_eps: f64,
+    /// Feedback gain.
+    pub feedback: Feedback,
+}
+
+/// The plant's disturbance levels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// Standard deviation of `d1` (speed).
+    pub std_d1: f64,
+    /// Standard deviation of `d2` (heading).
+    pub std_d2: f64,
+}
+
+/// The RL parameters `theta = {M, dbar, Lambda, sigma}` in structured form.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThetaSpec {
+    /// `M` of `phi = Tr(d2l/dx2 M Sigma)`, 3x3 row-major.
+    pub m: [f64; 9],
+    /// `dbar_0..dbar_{N-1}`, one disturbance mean per stage.
+    pub dbar: Vec<[f64; 3]>,
+    /// `Lambda`, upper triangle `(11, 12, 13, 22, 23, 33)`; must be PSD.
+    pub lambda: [f64; 6],
+    /// `sigma_1..sigma_N`, non-negative.
+    pub sigma: Vec<f64>,
+}
+
+impl ThetaSpec {
+    /// Length of the canonical vector for horizon `n`: `9 + 3 n + 6 + n`.
+    pub fn canonical_len(horizon: usize) -> usize {
+        9 + 3 * horizon + 6 + horizon
+    }
+
+    /// The canonical flat vector.
+    pub fn to_canonical(&self) -> Vec<f64> {
+        let mut v = Vec::with_capacity(9 + 4 * self.sigma.len() + 6);
+        v.extend_from_slice(&self.m);
+        for d in &self.dbar {
+            v.extend_from_slice(d);
+        }
+        v.extend_from_slice(&self.lambda);
+        v.extend_from_slice(&self.sigma);
+        v
+    }
+
+    /// Rebuilds the structured form from a canonical vector for horizon `horizon`.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] if the length is not `canonical_len(horizon)`.
+    pub fn from_canonical(horizon: usize, v: &[f64]) -> Result<Self, ScenarioError> {
+        if v.len() != Self::canonical_len(horizon) {
+            return Err(invalid(
+                "theta",
+                format!(
+                    "has {} entries; horizon {horizon} needs {}",
+                    v.len(),
+                    Self::canonical_len(horizon)
+                ),
+            ));
+        }
+        let mut m = [0.0; 9];
+        m.copy_from_slice(&v[..9]);
+        let dbar = v[9..9 + 3 * horizon]
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        let mut lambda = [0.0; 6];
+        lambda.copy_from_slice(&v[9 + 3 * horizon..15 + 3 * horizon]);
+        let sigma = v[15 + 3 * horizon..].to_vec();
+        Ok(Self {
+            m,
+            dbar,
+            lambda,
+            sigma,
+        })
+    }
+
+    /// `Lambda` as a full row-major 3x3 matrix.
+    pub fn lambda_matrix(&self) -> [f64; 9] {
+        let l = &self.lambda;
+        [l[0], l[1], l[2], l[1], l[3], l[4], l[2], l[4], l[5]]
+    }
+}
+
+/// Which Hessian of `Q` the learner uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum HessianChoice {
+    /// The exact total second derivative, through `dz*/dtheta`.
+    Exact,
+    /// The paper's approximation `d2 L / d theta2` at the primal-dual solution.
+    Paper,
+}
+
+/// Second-order LSTDQ settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearningSpec {
+    /// Transitions in a run (the paper: 8000 = 25 laps).
+    pub transitions: usize,
+    /// Transitions per update (the paper: 100).
+    pub batch_size: usize,
+    /// Step size `alpha` of `F = -alpha A^-1 b`.
+    pub step_size: f64,
+    /// The paper's `alpha`, kept for reference.
+    pub paper_step_size: f64,
+    /// Standard deviations of the Gaussian exploration on `(v, omega)`.
+    pub exploration_std: [f64; 2],
+    /// Hessian of `Q` used in `A`.
+    pub hessian: HessianChoice,
+}
+
+/// Seeds of every random draw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Seeds {
+    /// The plant's disturbances (ChaCha stream 0) and exploration (stream 1).
+    pub base: u64,
+}
+
+/// The whole study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Free-form name.
+    pub name: String,
+    /// Sampling time `Ts` [s], positive.
+    pub sampling_time: f64,
+    /// MPC horizon `N`, positive.
+    pub horizon: usize,
+    /// Laps of a closed-loop run.
+    pub laps: usize,
+    /// Initial state `(px, py, psi)`.
+    pub initial_state: [f64; 3],
+    /// The reference path.
+    pub reference: ReferenceSpec,
+    /// The obstacles.
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Hard input bounds (not tightened).
+    pub input_bounds: InputBounds,
+    /// Costs.
+    pub cost: CostSpec,
+    /// Robust MPC options.
+    pub robust: RobustSpec,
+    /// Plant noise.
+    pub noise: NoiseSpec,
+    /// Initial RL parameters.
+    pub theta: ThetaSpec,
+    /// Learning settings.
+    pub learning: LearningSpec,
+    /// Seeds.
+    pub seeds: Seeds,
+}
+
+fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+fn finite(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
+    for (i, v) in values.iter().enumerate() {
+        if !v.is_finite() {
+            let name = if values.len() == 1 {
+                field.to_string()
+            } else {
+                format!("{field}[{i}]")
+            };
+            return Err(invalid(name, format!("must be finite, got {v}")));
+        }
+    }
+    Ok(())
+}
+
+fn positive(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
+    finite(field, values)?;
+    for (i, v) in values.iter().enumerate() {
+        if *v <= 0.0 {
+            let name = if values.len() == 1 {
+                field.to_string()
+            } else {
+                format!("{field}[{i}]")
+            };
+            return Err(invalid(name, format!("must be positive, got {v}")));
+        }
+    }
+    Ok(())
+}
+
+fn non_negative(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
+    finite(field, values)?;
+    for (i, v) in values.iter().enumerate() {
+        if *v < 0.0 {
+            let name = if values.len() == 1 {
+                field.to_string()
+            } else {
+                format!("{field}[{i}]")
+            };
+            return Err(invalid(name, format!("must be non-negative, got {v}")));
+        }
+    }
+    Ok(())
+}
+
+fn length(field: &str, len: usize, want: usize, why: &str) -> Result<(), ScenarioError> {
+    if len == want {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("has {len} entries; {why} needs {want}"),
+        ))
+    }
+}
+
+impl Scenario {
+    /// The shipped scenario's text (`scenarios/wmr_paper.ron`), compiled in.
+    pub const PAPER_RON: &'static str = include_str!("../../../scenarios/wmr_paper.ron");
+
+    /// The shipped scenario, parsed and validated.
+    ///
+    /// # Errors
+    /// Only if the shipped file is broken (a test guards against that).
+    pub fn paper() -> Result<Self, ScenarioError> {
+        Self::from_ron_str(Self::PAPER_RON, "scenarios/wmr_paper.ron")
+    }
+
+    /// Parses and validates a scenario; `origin` names the text in error messages.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Parse`] with line and column, or [`ScenarioError::Invalid`].
+    pub fn from_ron_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
+            origin: origin.to_string(),
+            line: e.span.start.line,
+            column: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    /// Reads, parses and validates a scenario file.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Io`], [`ScenarioError::Parse`] or [`ScenarioError::Invalid`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_ron_str(&text, &path.display().to_string())
+    }
+
+    /// The scenario as pretty RON.
+    pub fn to_ron_string(&self) -> String {
+        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
+            .expect("a scenario always serialises")
+    }
+
+    /// Checks every value's domain.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the first offending field.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        positive("sampling_time", &[self.sampling_time])?;
+        if self.horizon == 0 {
+            return Err(invalid("horizon", "must be at least 1"));
+        }
+        if self.laps == 0 {
+            return Err(invalid("laps", "must be at least 1"));
+        }
+        finite("initial_state", &self.initial_state)?;
+
+        let r = &self.reference;
+        finite("reference.center", &r.center)?;
+        positive("reference.amplitude", &r.amplitude)?;
+        if r.lap_steps == 0 {
+            return Err(invalid("reference.lap_steps", "must be at least 1"));
+        }
+
+        if self.obstacles.is_empty() {
+            return Err(invalid("obstacles", "must hold at least one obstacle"));
+        }
+        for (j, ob) in self.obstacles.iter().enumerate() {
+            finite(&format!("obstacles[{j}].center"), &ob.center)?;
+            positive(&format!("obstacles[{j}].radii"), &ob.radii)?;
+        }
+        let nh = self.obstacles.len();
+
+        let b = &self.input_bounds;
+        finite("input_bounds.lower", &b.lower)?;
+        finite("input_bounds.upper", &b.upper)?;
+        for i in 0..2 {
+            if b.lower[i] > b.upper[i] {
+                return Err(invalid(
+                    format!("input_bounds.lower[{i}]"),
+                    format!(
+                        "exceeds input_bounds.upper[{i}] ({} > {})",
+                        b.lower[i], b.upper[i]
+                    ),
+                ));
+            }
+        }
+
+        let c = &self.cost;
+        non_negative("cost.state_weights", &c.state_weights)?;
+        non_negative("cost.input_weights", &c.input_weights)?;
+        non_negative("cost.terminal_weights", &c.terminal_weights)?;
+        positive("cost.discount", &[c.discount])?;
+        if c.discount > 1.0 {
+            return Err(invalid(
+                "cost.discount",
+                format!("must be in (0, 1], got {}", c.discount),
+            ));
+        }
+        length(
+            "cost.violation_weights",
+            c.violation_weights.len(),
+            nh,
+            "one per obstacle",
+        )?;
+        non_negative("cost.violation_weights", &c.violation_weights)?;
+        length(
+            "cost.slack_weights",
+            c.slack_weights.len(),
+            nh,
+            "one per obstacle",
+        )?;
+        non_negative("cost.slack_weights", &c.slack_weights)?;
+        length(
+            "cost.terminal_slack_weights",
+            c.terminal_slack_weights.len(),
+            nh,
+            "one per obstacle",
+        )?;
+        non_negative("cost.terminal_slack_weights", &c.terminal_slack_weights)?;
+
+        positive("robust.sqrt_eps", &[self.robust.sqrt_eps])?;
+        if let Feedback::Constant(k) = &self.robust.feedback {
+            finite("robust.feedback.Constant", k)?;
+        }
+
+        non_negative("noise.std_d1", &[self.noise.std_d1])?;
+        non_negative("noise.std_d2", &[self.noise.std_d2])?;
+
+        let t = &self.theta;
+        finite("theta.m", &t.m)?;
+        length("theta.dbar", t.dbar.len(), self.horizon, "the horizon")?;
+        for (k, d) in t.dbar.iter().enumerate() {
+            finite(&format!("theta.dbar[{k}]"), d)?;
+        }
+        finite("theta.lambda", &t.lambda)?;
+        let eig = symmetric_eigenvalues(3, &t.lambda_matrix())
+            .ok_or_else(|| invalid("theta.lambda", "must be finite"))?;
+        let scale = eig.iter().fold(1.0_f64, |a, e| a.max(e.abs()));
+        if eig[0] < -1e-12 * scale {
+            return Err(invalid(
+                "theta.lambda",
+                format!(
+                    "must be positive semidefinite; its smallest eigenvalue is {:e}",
+                    eig[0]
+                ),
+            ));
+        }
+        length("theta.sigma", t.sigma.len(), self.horizon, "the horizon")?;
+        non_negative("theta.sigma", &t.sigma)?;
+
+        let l = &self.learning;
+        if l.batch_size == 0 {
+            return Err(invalid("learning.batch_size", "must be at least 1"));
+        }
+        positive("learning.step_size", &[l.step_size])?;
+        positive("learning.paper_step_size", &[l.paper_step_size])?;
+        non_negative("learning.exploration_std", &l.exploration_std)?;
+        Ok(())
+    }
+
+    /// The reference path.
+    pub fn figure_eight(&self) -> FigureEight {
+        FigureEight {
+            center: self.reference.center,
+            amplitude: self.reference.amplitude,
+            lap_steps: self.reference.lap_steps,
+            sampling_time: self.sampling_time,
+        }
+    }
+
+    /// The MPC model `f(x, u, d)`.
+    pub fn model(&self) -> DisturbedUnicycle {
+        DisturbedUnicycle::new(self.sampling_time)
+    }
+
+    /// The obstacle constraints.
+    pub fn obstacles(&self) -> EllipticObstacles {
+        EllipticObstacles {
+            obstacles: self
+                .obstacles
+                .iter()
+                .map(|o| EllipticObstacle {
+                    center: o.center,
+                    radii: o.radii,
+                })
+                .collect(),
+        }
+    }
+
+    /// The stage cost `l`.
+    pub fn tracking_cost(&self) -> QuadraticTracking {
+        QuadraticTracking {
+            state_weights: self.cost.state_weights.to_vec(),
+            input_weights: self.cost.input_weights.to_vec(),
+        }
+    }
+
+    /// The terminal cost `T`.
+    pub fn terminal_cost(&self) -> QuadraticTerminal {
+        QuadraticTerminal {
+            weights: self.cost.terminal_weights.to_vec(),
+        }
+    }
+
+    /// The RL baseline cost `L`.
+    pub fn baseline_cost(&self) -> BaselineCost {
+        BaselineCost {
+            tracking: self.tracking_cost(),
+            obstacles: self.obstacles(),
+            violation_weights: self.cost.violation_weights.clone(),
+        }
+    }
+
+    /// The plant's noise levels.
+    pub fn noise_levels(&self) -> NoiseLevels {
+        NoiseLevels {
+            std_d1: self.noise.std_d1,
+            std_d2: self.noise.std_d2,
+        }
+    }
+
+    /// The real plant, seeded by `seeds.base`.
+    pub fn plant(&self) -> Plant {
+        Plant::new(self.sampling_time, self.noise_levels(), self.seeds.base)
+    }
+
+    /// Steps of a closed-loop run: `laps * lap_steps`.
+    pub fn total_steps(&self) -> usize {
+        self.laps * self.reference.lap_steps
+    }
+}

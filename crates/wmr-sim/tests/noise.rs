@@ -1,0 +1,89 @@
+//! The plant's disturbances: statistics, determinism per seed, common random numbers.
+
+use wmr_sim::Scenario;
+use wmr_sim::noise::{DisturbanceStream, GaussianStream, NoiseLevels};
+
+const LEVELS: NoiseLevels = NoiseLevels {
+    std_d1: 0.2,
+    std_d2: 0.4,
+};
+
+#[test]
+fn statistics_over_1e5_draws_match_the_spec() {
+    let n = 100_000;
+    let mut s = DisturbanceStream::plant(7, LEVELS);
+    let (mut sum, mut sq, mut cross) = ([0.0; 2], [0.0; 2], 0.0);
+    for _ in 0..n {
+        let d = s.draw();
+        for i in 0..2 {
+            sum[i] += d[i];
+            sq[i] += d[i] * d[i];
+        }
+        cross += d[0] * d[1];
+    }
+    let nf = n as f64;
+    for (i, std) in [0.2, 0.4].into_iter().enumerate() {
+        let mean = sum[i] / nf;
+        let var = sq[i] / nf - mean * mean;
+        // 4 standard errors: the mean's is std / sqrt(n), the variance's std^2 sqrt(2 / n).
+        assert!(mean.abs() < 4.0 * std / nf.sqrt(), "mean of d{} = {mean}", i + 1);
+        let var_tol = 4.0 * std * std * (2.0 / nf).sqrt();
+        assert!((var - std * std).abs() < var_tol, "var of d{} = {var}", i + 1);
+    }
+    let corr = cross / nf / (0.2 * 0.4);
+    assert!(corr.abs() < 4.0 / nf.sqrt(), "correlation {corr}");
+}
+
+fn trajectory(seed: u64) -> Vec<[f64; 3]> {
+    let mut scenario = Scenario::paper().unwrap();
+    scenario.seeds.base = seed;
+    let mut plant = scenario.plant();
+    let mut x = scenario.initial_state;
+    (0..200)
+        .map(|_| {
+            x = plant.step(&x, &[0.4, 0.1]).0;
+            x
+        })
+        .collect()
+}
+
+#[test]
+fn same_seed_same_trajectory_different_seed_different_one() {
+    let a = trajectory(11);
+    assert_eq!(a, trajectory(11));
+    let b = trajectory(12);
+    assert_ne!(a, b);
+    let gap = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .fold(0.0, f64::max);
+    assert!(gap > 0.05, "different seeds should drift apart, max gap {gap}");
+}
+
+#[test]
+fn the_first_draws_of_a_seed_are_pinned() {
+    // Regression pin: a change of generator, stream layout or Gaussian transform changes
+    // every reproduced number; this test says so first.
+    let mut s = GaussianStream::<2>::new(20240601, 0, [1.0, 1.0]);
+    let first = s.draw();
+    assert_eq!(first, [0.4342861325761442, 1.254001539615415]);
+    let mut again = GaussianStream::<2>::new(20240601, 0, [1.0, 1.0]);
+    assert_eq!(first, again.draw());
+    let mut other_stream = GaussianStream::<2>::new(20240601, 1, [1.0, 1.0]);
+    assert_ne!(first, other_stream.draw());
+}
+
+#[test]
+fn the_plant_shares_d2_between_turn_rate_and_heading() {
+    let scenario = Scenario::paper().unwrap();
+    let plant = scenario.plant();
+    let x = [0.0, 0.0, 0.0];
+    let u = [0.5, 0.2];
+    let clean = plant.transition(&x, &u, [0.0, 0.0]);
+    let bumped = plant.transition(&x, &u, [0.0, 0.1]);
+    // d2 = 0.1 adds v d2 to the turn rate (Ts v d2 of heading over the RK4 step) and
+    // Ts v d2 directly: 2 Ts v d2 in all.
+    let expected = 2.0 * 0.2 * 0.5 * 0.1;
+    assert!((bumped[2] - clean[2] - expected).abs() < 1e-14);
+}

@@ -1,0 +1,140 @@
+//! The shipped scenario: round trip, validation of every field, parse errors with position.
+
+use wmr_sim::scenario::{Feedback, ThetaSpec};
+use wmr_sim::{Scenario, ScenarioError};
+
+fn paper() -> Scenario {
+    Scenario::paper().expect("the shipped scenario is valid")
+}
+
+#[test]
+fn the_shipped_file_holds_the_spec_defaults() {
+    let s = paper();
+    assert_eq!(s.sampling_time, 0.2);
+    assert_eq!(s.horizon, 15);
+    assert_eq!(s.laps * s.reference.lap_steps, 8000);
+    assert_eq!(s.initial_state, [-1.0, 2.0, 0.0]);
+    assert_eq!(s.obstacles.len(), 3);
+    assert_eq!(s.obstacles[2].center, [1.83, 3.60]);
+    assert_eq!(s.cost.discount, 0.99);
+    assert_eq!(s.theta.lambda, [0.04, 0.0, 0.0, 0.16, 0.0, 0.16]);
+    assert_eq!(s.learning.transitions, 8000);
+    let canonical = s.theta.to_canonical();
+    assert_eq!(canonical.len(), 75);
+    assert_eq!(&canonical[54..60], &[0.04, 0.0, 0.0, 0.16, 0.0, 0.16]);
+    assert!(canonical[60..].iter().all(|&v| v == 2.65));
+    assert_eq!(ThetaSpec::from_canonical(15, &canonical).unwrap(), s.theta);
+}
+
+#[test]
+fn the_shipped_file_round_trips_through_ron() {
+    let s = paper();
+    let text = s.to_ron_string();
+    let back = Scenario::from_ron_str(&text, "<round trip>").unwrap();
+    assert_eq!(s, back);
+    // And the file on disk is the compiled-in one.
+    let disk = Scenario::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/wmr_paper.ron"
+    ))
+    .unwrap();
+    assert_eq!(disk, s);
+}
+
+fn rejected(mutate: impl FnOnce(&mut Scenario)) -> (String, String) {
+    let mut s = paper();
+    mutate(&mut s);
+    match s.validate() {
+        Err(ScenarioError::Invalid { field, reason }) => (field, reason),
+        other => panic!("expected a validation error, got {other:?}"),
+    }
+}
+
+#[test]
+fn each_invalid_field_gets_its_own_error() {
+    let cases: Vec<(&str, Box<dyn FnOnce(&mut Scenario)>)> = vec![
+        ("sampling_time", Box::new(|s| s.sampling_time = 0.0)),
+        ("sampling_time", Box::new(|s| s.sampling_time = f64::NAN)),
+        ("horizon", Box::new(|s| s.horizon = 0)),
+        ("laps", Box::new(|s| s.laps = 0)),
+        ("initial_state[2]", Box::new(|s| s.initial_state[2] = f64::NAN)),
+        ("reference.amplitude[1]", Box::new(|s| s.reference.amplitude[1] = -1.5)),
+        ("reference.lap_steps", Box::new(|s| s.reference.lap_steps = 0)),
+        ("obstacles[1].radii[0]", Box::new(|s| s.obstacles[1].radii[0] = -0.22)),
+        ("obstacles[2].radii[1]", Box::new(|s| s.obstacles[2].radii[1] = 0.0)),
+        ("obstacles[0].center[0]", Box::new(|s| s.obstacles[0].center[0] = f64::INFINITY)),
+        ("obstacles", Box::new(|s| s.obstacles.clear())),
+        ("input_bounds.lower[0]", Box::new(|s| s.input_bounds.lower[0] = 2.0)),
+        ("input_bounds.lower[1]", Box::new(|s| s.input_bounds.lower[1] = 1.5)),
+        ("input_bounds.upper[1]", Box::new(|s| s.input_bounds.upper[1] = f64::NAN)),
+        ("cost.state_weights[0]", Box::new(|s| s.cost.state_weights[0] = -10.0)),
+        ("cost.discount", Box::new(|s| s.cost.discount = 1.5)),
+        ("cost.discount", Box::new(|s| s.cost.discount = 0.0)),
+        ("cost.violation_weights", Box::new(|s| s.cost.violation_weights.pop().map(drop).unwrap_or(()))),
+        ("cost.slack_weights[1]", Box::new(|s| s.cost.slack_weights[1] = -1.0)),
+        ("robust.sqrt_eps", Box::new(|s| s.robust.sqrt_eps = 0.0)),
+        ("robust.feedback.Constant[3]", Box::new(|s| s.robust.feedback = Feedback::Constant([0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0]))),
+        ("noise.std_d1", Box::new(|s| s.noise.std_d1 = -0.2)),
+        ("noise.std_d2", Box::new(|s| s.noise.std_d2 = f64::NAN)),
+        ("theta.m[4]", Box::new(|s| s.theta.m[4] = f64::INFINITY)),
+        ("theta.dbar", Box::new(|s| { s.theta.dbar.pop(); })),
+        ("theta.dbar[3][1]", Box::new(|s| s.theta.dbar[3][1] = f64::NAN)),
+        ("theta.lambda", Box::new(|s| s.theta.lambda = [0.04, 0.1, 0.0, 0.16, 0.0, 0.16])),
+        ("theta.lambda", Box::new(|s| s.theta.lambda[5] = -0.01)),
+        ("theta.sigma", Box::new(|s| s.theta.sigma.push(2.65))),
+        ("theta.sigma[0]", Box::new(|s| s.theta.sigma[0] = -1.0)),
+        ("learning.batch_size", Box::new(|s| s.learning.batch_size = 0)),
+        ("learning.step_size", Box::new(|s| s.learning.step_size = -1e-6)),
+        ("learning.exploration_std[1]", Box::new(|s| s.learning.exploration_std[1] = -0.1)),
+    ];
+    for (want, mutate) in cases {
+        let (field, reason) = rejected(mutate);
+        assert_eq!(field, want, "reason given: {reason}");
+        assert!(!reason.is_empty());
+    }
+}
+
+#[test]
+fn a_non_psd_lambda_names_its_smallest_eigenvalue() {
+    // [[0.04, 0.1], [0.1, 0.16]] block: determinant 0.0064 - 0.01 < 0.
+    let (_, reason) = rejected(|s| s.theta.lambda = [0.04, 0.1, 0.0, 0.16, 0.0, 0.16]);
+    assert!(reason.contains("positive semidefinite"), "{reason}");
+    // A PSD but singular Lambda (perfectly correlated d_b, d_c) is accepted.
+    let mut s = paper();
+    s.theta.lambda = [0.04, 0.0, 0.0, 0.16, 0.16, 0.16];
+    s.validate().unwrap();
+}
+
+#[test]
+fn a_malformed_file_reports_line_and_column() {
+    let good = Scenario::PAPER_RON;
+    // Break the value of `horizon` (a string where a number belongs).
+    let bad = good.replace("horizon: 15,", "horizon: \"fifteen\",");
+    let line_of = |text: &str, pat: &str| text.lines().position(|l| l.contains(pat)).unwrap() + 1;
+    match Scenario::from_ron_str(&bad, "bad.ron") {
+        Err(ScenarioError::Parse { origin, line, column, message }) => {
+            assert_eq!(origin, "bad.ron");
+            assert_eq!(line, line_of(&bad, "horizon:"));
+            assert!(column > 1, "column {column}");
+            assert!(!message.is_empty());
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+    // A misspelt field is named.
+    let bad = good.replace("sampling_time:", "samplingtime:");
+    let err = Scenario::from_ron_str(&bad, "bad.ron").unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("samplingtime"), "{text}");
+    assert!(text.starts_with(&format!("bad.ron:{}:", line_of(&bad, "samplingtime"))), "{text}");
+    // A missing field is named.
+    let bad = good.replace("    laps: 25,\n", "");
+    let text = Scenario::from_ron_str(&bad, "bad.ron").unwrap_err().to_string();
+    assert!(text.contains("laps"), "{text}");
+}
+
+#[test]
+fn a_missing_file_is_an_io_error_naming_the_path() {
+    let err = Scenario::load("/nonexistent/scenario.ron").unwrap_err();
+    assert!(matches!(err, ScenarioError::Io { .. }));
+    assert!(err.to_string().contains("/nonexistent/scenario.ron"));
+}
