@@ -6,6 +6,8 @@
 //!   Gaussian `d1, d2` drawn from a seeded ChaCha stream ([`noise`]);
 //! * [`cost`]: the RL baseline cost `L(s, a) = l(s, a) + w' max(0, h(s))`, and [`laps`]:
 //!   per-lap bookkeeping (320 steps a lap);
+//! * [`closed_loop`]: the plant run under any controller closure, with laps recorded;
+//! * [`controller`]: a hand-written kinematic tracking law to drive the simulator;
 //! * [`scenario`]: the [`Scenario`] type, loaded from RON and validated, the single source
 //!   of every number of the shipped study (`scenarios/wmr_paper.ron`).
 //!
@@ -13,6 +15,8 @@
 //! obstacles) lives in `rnmpc-model`, so that an MPC can use it without the simulator.
 #![deny(missing_docs)]
 
+pub mod closed_loop;
+pub mod controller;
 pub mod cost;
 pub mod laps;
 pub mod noise;

@@ -1,0 +1,144 @@
+//! Batch statistics of second-order LSTDQ:
+//!
+//! ```text
+//!   A = (1/n) sum_i (delta_i H_i + g_i (grad delta_i)'),   b = (1/n) sum_i delta_i g_i,
+//! ```
+//!
+//! with `g_i = grad Q(s_i, a_i)`, `H_i` a Hessian of `Q` in `theta` (exact or
+//! approximate), and `grad delta_i = gamma grad V(s_{i+1}) - g_i`. `A` is stored dense,
+//! row-major, `p x p` for `p` parameters; it is not symmetric in general.
+
+/// One transition's contribution, borrowed from the approximator's outputs.
+#[derive(Debug, Clone, Copy)]
+pub struct TransitionTerms<'a> {
+    /// TD error `delta = L + gamma V(s+) - Q(s, a)`.
+    pub td_error: f64,
+    /// `grad Q(s, a)` (length `p`).
+    pub grad_q: &'a [f64],
+    /// `H(Q)(s, a)`, row-major `p x p`.
+    pub hess_q: &'a [f64],
+    /// `grad V(s+)` (length `p`).
+    pub grad_v_next: &'a [f64],
+}
+
+/// `delta = L + gamma V(s+) - Q(s, a)`.
+pub fn td_error(baseline_cost: f64, discount: f64, v_next: f64, q: f64) -> f64 {
+    baseline_cost + discount * v_next - q
+}
+
+/// Running sums of `A` and `b` over a batch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchStatistics {
+    p: usize,
+    discount: f64,
+    count: usize,
+    a_sum: Vec<f64>,
+    b_sum: Vec<f64>,
+    td_sum: f64,
+    td_sq_sum: f64,
+}
+
+impl BatchStatistics {
+    /// Empty statistics for `p` parameters and discount `gamma`.
+    pub fn new(p: usize, discount: f64) -> Self {
+        Self {
+            p,
+            discount,
+            count: 0,
+            a_sum: vec![0.0; p * p],
+            b_sum: vec![0.0; p],
+            td_sum: 0.0,
+            td_sq_sum: 0.0,
+        }
+    }
+
+    /// Number of transitions added.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// Whether no transition was added.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Adds one transition.
+    ///
+    /// # Panics
+    /// If a slice has the wrong length (a programming error of the caller).
+    pub fn add(&mut self, t: &TransitionTerms<'_>) {
+        let p = self.p;
+        assert!(
+            t.grad_q.len() == p && t.grad_v_next.len() == p && t.hess_q.len() == p * p,
+            "transition terms must have {p} parameters"
+        );
+        let delta = t.td_error;
+        for i in 0..p {
+            let gi = t.grad_q[i];
+            self.b_sum[i] += delta * gi;
+            let row = &mut self.a_sum[i * p..(i + 1) * p];
+            for j in 0..p {
+                let grad_delta_j = self.discount * t.grad_v_next[j] - t.grad_q[j];
+                row[j] += delta * t.hess_q[i * p + j] + gi * grad_delta_j;
+            }
+        }
+        self.td_sum += delta;
+        self.td_sq_sum += delta * delta;
+        self.count += 1;
+    }
+
+    /// `A` (row-major), or `None` for an empty batch.
+    pub fn a(&self) -> Option<Vec<f64>> {
+        self.mean_of(&self.a_sum)
+    }
+
+    /// `b`, or `None` for an empty batch.
+    pub fn b(&self) -> Option<Vec<f64>> {
+        self.mean_of(&self.b_sum)
+    }
+
+    /// Mean TD error, or `None` for an empty batch.
+    pub fn mean_td_error(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.td_sum / self.count as f64)
+    }
+
+    /// Root-mean-square TD error, or `None` for an empty batch.
+    pub fn rms_td_error(&self) -> Option<f64> {
+        (self.count > 0).then(|| (self.td_sq_sum / self.count as f64).sqrt())
+    }
+
+    fn mean_of(&self, v: &[f64]) -> Option<Vec<f64>> {
+        (self.count > 0).then(|| v.iter().map(|x| x / self.count as f64).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_transitions_by_hand() {
+        let mut s = BatchStatistics::new(2, 0.5);
+        assert!(s.a().is_none() && s.is_empty());
+        s.add(&TransitionTerms {
+            td_error: 2.0,
+            grad_q: &[1.0, 0.0],
+            hess_q: &[1.0, 0.0, 0.0, 3.0],
+            grad_v_next: &[0.0, 2.0],
+        });
+        s.add(&TransitionTerms {
+            td_error: -1.0,
+            grad_q: &[0.0, 1.0],
+            hess_q: &[0.0, 1.0, 1.0, 0.0],
+            grad_v_next: &[4.0, 0.0],
+        });
+        // grad delta_1 = (-1, 1), grad delta_2 = (2, -1).
+        // A_1 = 2 [[1,0],[0,3]] + [1,0]'[-1,1] = [[1, 1], [0, 6]]
+        // A_2 = -[[0,1],[1,0]] + [0,1]'[2,-1] = [[0, -1], [1, -1]]
+        assert_eq!(s.a().unwrap(), vec![0.5, 0.0, 0.5, 2.5]);
+        assert_eq!(s.b().unwrap(), vec![1.0, -0.5]);
+        assert_eq!(s.mean_td_error(), Some(0.5));
+        assert!((s.rms_td_error().unwrap() - 2.5f64.sqrt()).abs() < 1e-15);
+        assert_eq!(td_error(1.0, 0.9, 2.0, 0.5), 1.0 + 1.8 - 0.5);
+    }
+}
