@@ -70,9 +70,7 @@ fn reproduce(
         cmd.arg("--seed").arg(seed.to_string());
     }
     eprintln!("[xtask] closed-loop baseline -> {}", out.display());
-    let output = cmd
-        .output()
-        .map_err(|e| format!("cannot run cargo: {e}"))?;
+    let output = cmd.output().map_err(|e| format!("cannot run cargo: {e}"))?;
     if !output.status.success() {
         return Err(format!(
             "rl-rnmpc simulate failed:\n{}",

@@ -14,7 +14,11 @@ const G: [f64; 6] = [1.0, 0.0, 0.3, 1.0, 0.0, 2.0];
 
 impl Dynamics for Linear {
     fn dims(&self) -> Dims {
-        Dims { nx: 3, nu: 2, nd: 2 }
+        Dims {
+            nx: 3,
+            nu: 2,
+            nd: 2,
+        }
     }
     fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], out: &mut [S]) {
         for i in 0..3 {
@@ -82,8 +86,20 @@ fn linear_model_gives_the_textbook_recursion() {
 
     let bk = matmul(&B, &k, 3, 2, 3);
     let acl: Vec<f64> = A.iter().zip(&bk).map(|(a, b)| a - b).collect();
-    let t1 = matmul(&matmul(&acl, &sigma_full, 3, 3, 3), &transpose(&acl, 3, 3), 3, 3, 3);
-    let t2 = matmul(&matmul(&G, &lambda_full, 3, 2, 2), &transpose(&G, 3, 2), 3, 2, 3);
+    let t1 = matmul(
+        &matmul(&acl, &sigma_full, 3, 3, 3),
+        &transpose(&acl, 3, 3),
+        3,
+        3,
+        3,
+    );
+    let t2 = matmul(
+        &matmul(&G, &lambda_full, 3, 2, 2),
+        &transpose(&G, 3, 2),
+        3,
+        2,
+        3,
+    );
     let want: Vec<f64> = t1.iter().zip(&t2).map(|(a, b)| a + b).collect();
     let mut got = [0.0; 9];
     unpack_symmetric(3, &next, &mut got);

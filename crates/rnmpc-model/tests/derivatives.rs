@@ -3,8 +3,8 @@
 
 use proptest::prelude::*;
 use rnmpc_model::ad::{
-    ConstraintsFn, ScalarFunction, StackedDynamics, StageCostFn, TerminalCostFn,
-    VectorFunction, WeightedSum, gradient, hessian, jacobian,
+    ConstraintsFn, ScalarFunction, StackedDynamics, StageCostFn, TerminalCostFn, VectorFunction,
+    WeightedSum, gradient, hessian, jacobian,
 };
 use rnmpc_model::covariance::{CovariancePropagation, packed_len};
 use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};

@@ -26,7 +26,11 @@ fn integrate(steps: usize, horizon: f64, x0: [f64; 3], u: [f64; 2]) -> [f64; 3] 
 }
 
 fn error(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a.iter().zip(&b).map(|(p, q)| (p - q).powi(2)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(&b)
+        .map(|(p, q)| (p - q).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 #[test]
@@ -39,7 +43,10 @@ fn global_error_falls_sixteen_fold_when_the_step_halves() {
         .collect();
     for pair in errors.windows(2) {
         let ratio = pair[0] / pair[1];
-        assert!((14.0..18.5).contains(&ratio), "ratio {ratio}, errors {errors:?}");
+        assert!(
+            (14.0..18.5).contains(&ratio),
+            "ratio {ratio}, errors {errors:?}"
+        );
     }
 }
 
@@ -65,7 +72,10 @@ fn constant_inputs_stay_on_the_circle() {
         x = next;
         let radius = ((x[0] - cx).powi(2) + (x[1] - cy).powi(2)).sqrt();
         // RK4 drifts off the circle by O(h^4) per unit time: tiny at h = 0.2, w = 0.4.
-        assert!((radius - r).abs() < 1e-5, "step {k}: radius {radius} vs {r}");
+        assert!(
+            (radius - r).abs() < 1e-5,
+            "step {k}: radius {radius} vs {r}"
+        );
         assert!((x[2] - w * 0.2 * k as f64).abs() < 1e-12);
     }
 }

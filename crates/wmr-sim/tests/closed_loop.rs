@@ -11,7 +11,9 @@ fn without_noise_the_tracking_law_follows_the_figure_eight() {
     s.noise.std_d2 = 0.0;
     let reference = s.figure_eight();
     let ctrl = KanayamaController::new(s.input_bounds.lower, s.input_bounds.upper);
-    let out = run(&s, 640, |k, x| ctrl.control(x, &reference.state(k), &reference.input(k)));
+    let out = run(&s, 640, |k, x| {
+        ctrl.control(x, &reference.state(k), &reference.input(k))
+    });
     assert_eq!(out.laps.len(), 2);
     // Starting on the path with heading 0 instead of atan2(3, 4): a transient, then
     // tracking to within a few centimetres.
@@ -27,8 +29,12 @@ fn with_noise_runs_are_reproducible_and_inputs_stay_in_bounds() {
     let s = Scenario::paper().unwrap();
     let reference = s.figure_eight();
     let ctrl = KanayamaController::new(s.input_bounds.lower, s.input_bounds.upper);
-    let a = run(&s, 320, |k, x| ctrl.control(x, &reference.state(k), &reference.input(k)));
-    let b = run(&s, 320, |k, x| ctrl.control(x, &reference.state(k), &reference.input(k)));
+    let a = run(&s, 320, |k, x| {
+        ctrl.control(x, &reference.state(k), &reference.input(k))
+    });
+    let b = run(&s, 320, |k, x| {
+        ctrl.control(x, &reference.state(k), &reference.input(k))
+    });
     assert_eq!(a, b);
     for r in &a.steps {
         assert!((0.0..=1.0).contains(&r.input[0]) && (-1.0..=1.0).contains(&r.input[1]));

@@ -26,9 +26,17 @@ fn statistics_over_1e5_draws_match_the_spec() {
         let mean = sum[i] / nf;
         let var = sq[i] / nf - mean * mean;
         // 4 standard errors: the mean's is std / sqrt(n), the variance's std^2 sqrt(2 / n).
-        assert!(mean.abs() < 4.0 * std / nf.sqrt(), "mean of d{} = {mean}", i + 1);
+        assert!(
+            mean.abs() < 4.0 * std / nf.sqrt(),
+            "mean of d{} = {mean}",
+            i + 1
+        );
         let var_tol = 4.0 * std * std * (2.0 / nf).sqrt();
-        assert!((var - std * std).abs() < var_tol, "var of d{} = {var}", i + 1);
+        assert!(
+            (var - std * std).abs() < var_tol,
+            "var of d{} = {var}",
+            i + 1
+        );
     }
     let corr = cross / nf / (0.2 * 0.4);
     assert!(corr.abs() < 4.0 / nf.sqrt(), "correlation {corr}");
@@ -58,7 +66,10 @@ fn same_seed_same_trajectory_different_seed_different_one() {
         .zip(&b)
         .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
         .fold(0.0, f64::max);
-    assert!(gap > 0.05, "different seeds should drift apart, max gap {gap}");
+    assert!(
+        gap > 0.05,
+        "different seeds should drift apart, max gap {gap}"
+    );
 }
 
 #[test]

@@ -22,7 +22,10 @@ fn the_reference_closes_after_one_lap() {
     for k in [0, 1, 77, 160, 319] {
         let (a, b) = (r.state(k), r.state(k + 320));
         for i in 0..3 {
-            assert!((a[i] - b[i]).abs() < 1e-9, "k = {k}, component {i}: {a:?} vs {b:?}");
+            assert!(
+                (a[i] - b[i]).abs() < 1e-9,
+                "k = {k}, component {i}: {a:?} vs {b:?}"
+            );
         }
         let (ua, ub) = (r.input(k), r.input(k + 320));
         assert!((ua[0] - ub[0]).abs() < 1e-12 && (ua[1] - ub[1]).abs() < 1e-12);

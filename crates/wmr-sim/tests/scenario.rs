@@ -41,6 +41,9 @@ fn the_shipped_file_round_trips_through_ron() {
     assert_eq!(disk, s);
 }
 
+/// A change to the shipped scenario that `validate` must reject.
+type Mutation = Box<dyn FnOnce(&mut Scenario)>;
+
 fn rejected(mutate: impl FnOnce(&mut Scenario)) -> (String, String) {
     let mut s = paper();
     mutate(&mut s);
@@ -52,40 +55,101 @@ fn rejected(mutate: impl FnOnce(&mut Scenario)) -> (String, String) {
 
 #[test]
 fn each_invalid_field_gets_its_own_error() {
-    let cases: Vec<(&str, Box<dyn FnOnce(&mut Scenario)>)> = vec![
+    let cases: Vec<(&str, Mutation)> = vec![
         ("sampling_time", Box::new(|s| s.sampling_time = 0.0)),
         ("sampling_time", Box::new(|s| s.sampling_time = f64::NAN)),
         ("horizon", Box::new(|s| s.horizon = 0)),
         ("laps", Box::new(|s| s.laps = 0)),
-        ("initial_state[2]", Box::new(|s| s.initial_state[2] = f64::NAN)),
-        ("reference.amplitude[1]", Box::new(|s| s.reference.amplitude[1] = -1.5)),
-        ("reference.lap_steps", Box::new(|s| s.reference.lap_steps = 0)),
-        ("obstacles[1].radii[0]", Box::new(|s| s.obstacles[1].radii[0] = -0.22)),
-        ("obstacles[2].radii[1]", Box::new(|s| s.obstacles[2].radii[1] = 0.0)),
-        ("obstacles[0].center[0]", Box::new(|s| s.obstacles[0].center[0] = f64::INFINITY)),
+        (
+            "initial_state[2]",
+            Box::new(|s| s.initial_state[2] = f64::NAN),
+        ),
+        (
+            "reference.amplitude[1]",
+            Box::new(|s| s.reference.amplitude[1] = -1.5),
+        ),
+        (
+            "reference.lap_steps",
+            Box::new(|s| s.reference.lap_steps = 0),
+        ),
+        (
+            "obstacles[1].radii[0]",
+            Box::new(|s| s.obstacles[1].radii[0] = -0.22),
+        ),
+        (
+            "obstacles[2].radii[1]",
+            Box::new(|s| s.obstacles[2].radii[1] = 0.0),
+        ),
+        (
+            "obstacles[0].center[0]",
+            Box::new(|s| s.obstacles[0].center[0] = f64::INFINITY),
+        ),
         ("obstacles", Box::new(|s| s.obstacles.clear())),
-        ("input_bounds.lower[0]", Box::new(|s| s.input_bounds.lower[0] = 2.0)),
-        ("input_bounds.lower[1]", Box::new(|s| s.input_bounds.lower[1] = 1.5)),
-        ("input_bounds.upper[1]", Box::new(|s| s.input_bounds.upper[1] = f64::NAN)),
-        ("cost.state_weights[0]", Box::new(|s| s.cost.state_weights[0] = -10.0)),
+        (
+            "input_bounds.lower[0]",
+            Box::new(|s| s.input_bounds.lower[0] = 2.0),
+        ),
+        (
+            "input_bounds.lower[1]",
+            Box::new(|s| s.input_bounds.lower[1] = 1.5),
+        ),
+        (
+            "input_bounds.upper[1]",
+            Box::new(|s| s.input_bounds.upper[1] = f64::NAN),
+        ),
+        (
+            "cost.state_weights[0]",
+            Box::new(|s| s.cost.state_weights[0] = -10.0),
+        ),
         ("cost.discount", Box::new(|s| s.cost.discount = 1.5)),
         ("cost.discount", Box::new(|s| s.cost.discount = 0.0)),
-        ("cost.violation_weights", Box::new(|s| s.cost.violation_weights.pop().map(drop).unwrap_or(()))),
-        ("cost.slack_weights[1]", Box::new(|s| s.cost.slack_weights[1] = -1.0)),
+        (
+            "cost.violation_weights",
+            Box::new(|s| s.cost.violation_weights.pop().map(drop).unwrap_or(())),
+        ),
+        (
+            "cost.slack_weights[1]",
+            Box::new(|s| s.cost.slack_weights[1] = -1.0),
+        ),
         ("robust.sqrt_eps", Box::new(|s| s.robust.sqrt_eps = 0.0)),
-        ("robust.feedback.Constant[3]", Box::new(|s| s.robust.feedback = Feedback::Constant([0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0]))),
+        (
+            "robust.feedback.Constant[3]",
+            Box::new(|s| {
+                s.robust.feedback = Feedback::Constant([0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0])
+            }),
+        ),
         ("noise.std_d1", Box::new(|s| s.noise.std_d1 = -0.2)),
         ("noise.std_d2", Box::new(|s| s.noise.std_d2 = f64::NAN)),
         ("theta.m[4]", Box::new(|s| s.theta.m[4] = f64::INFINITY)),
-        ("theta.dbar", Box::new(|s| { s.theta.dbar.pop(); })),
-        ("theta.dbar[3][1]", Box::new(|s| s.theta.dbar[3][1] = f64::NAN)),
-        ("theta.lambda", Box::new(|s| s.theta.lambda = [0.04, 0.1, 0.0, 0.16, 0.0, 0.16])),
+        (
+            "theta.dbar",
+            Box::new(|s| {
+                s.theta.dbar.pop();
+            }),
+        ),
+        (
+            "theta.dbar[3][1]",
+            Box::new(|s| s.theta.dbar[3][1] = f64::NAN),
+        ),
+        (
+            "theta.lambda",
+            Box::new(|s| s.theta.lambda = [0.04, 0.1, 0.0, 0.16, 0.0, 0.16]),
+        ),
         ("theta.lambda", Box::new(|s| s.theta.lambda[5] = -0.01)),
         ("theta.sigma", Box::new(|s| s.theta.sigma.push(2.65))),
         ("theta.sigma[0]", Box::new(|s| s.theta.sigma[0] = -1.0)),
-        ("learning.batch_size", Box::new(|s| s.learning.batch_size = 0)),
-        ("learning.step_size", Box::new(|s| s.learning.step_size = -1e-6)),
-        ("learning.exploration_std[1]", Box::new(|s| s.learning.exploration_std[1] = -0.1)),
+        (
+            "learning.batch_size",
+            Box::new(|s| s.learning.batch_size = 0),
+        ),
+        (
+            "learning.step_size",
+            Box::new(|s| s.learning.step_size = -1e-6),
+        ),
+        (
+            "learning.exploration_std[1]",
+            Box::new(|s| s.learning.exploration_std[1] = -0.1),
+        ),
     ];
     for (want, mutate) in cases {
         let (field, reason) = rejected(mutate);
@@ -112,7 +176,12 @@ fn a_malformed_file_reports_line_and_column() {
     let bad = good.replace("horizon: 15,", "horizon: \"fifteen\",");
     let line_of = |text: &str, pat: &str| text.lines().position(|l| l.contains(pat)).unwrap() + 1;
     match Scenario::from_ron_str(&bad, "bad.ron") {
-        Err(ScenarioError::Parse { origin, line, column, message }) => {
+        Err(ScenarioError::Parse {
+            origin,
+            line,
+            column,
+            message,
+        }) => {
             assert_eq!(origin, "bad.ron");
             assert_eq!(line, line_of(&bad, "horizon:"));
             assert!(column > 1, "column {column}");
@@ -125,10 +194,15 @@ fn a_malformed_file_reports_line_and_column() {
     let err = Scenario::from_ron_str(&bad, "bad.ron").unwrap_err();
     let text = err.to_string();
     assert!(text.contains("samplingtime"), "{text}");
-    assert!(text.starts_with(&format!("bad.ron:{}:", line_of(&bad, "samplingtime"))), "{text}");
+    assert!(
+        text.starts_with(&format!("bad.ron:{}:", line_of(&bad, "samplingtime"))),
+        "{text}"
+    );
     // A missing field is named.
     let bad = good.replace("    laps: 25,\n", "");
-    let text = Scenario::from_ron_str(&bad, "bad.ron").unwrap_err().to_string();
+    let text = Scenario::from_ron_str(&bad, "bad.ron")
+        .unwrap_err()
+        .to_string();
     assert!(text.contains("laps"), "{text}");
 }
 
