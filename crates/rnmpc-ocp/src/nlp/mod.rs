@@ -1,8 +1,37 @@
 //! A general sparse primal-dual interior-point NLP solver (IPOPT's class).
 //!
 //! Nothing here knows about MPC: [`Nlp`] is the problem, the solver works on any
-//! implementation of it.
+//! implementation of it. The solver treats
+//!
+//! ```text
+//!     min f(x)  s.t.  g_l <= g(x) <= g_u,  x_l <= x <= x_u
+//! ```
+//!
+//! with the primal-dual barrier method and filter line search of Waechter and Biegler
+//! (2006), IPOPT's defaults: see the module docs of the iteration (`ipm`), of the KKT
+//! linear algebra (`kkt`), of the restoration phase (`resto`) and of [`Solver`] (the
+//! final KKT system offered for sensitivity analysis).
+//!
+//! ```no_run
+//! # fn demo<P: rnmpc_ocp::nlp::Nlp>(problem: &mut P) -> Result<(), rnmpc_ocp::nlp::SolverError> {
+//! use rnmpc_ocp::nlp::{Settings, Solver};
+//! let mut solver = Solver::new(&*problem, Settings::default())?;
+//! let sol = solver.solve(problem, None)?;
+//! println!("{:?} f = {}", sol.status, sol.objective);
+//! # Ok(()) }
+//! ```
 
+mod ipm;
+mod kkt;
 pub mod problem;
+mod resto;
+mod settings;
+mod solver;
+mod types;
 
 pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp};
+pub use settings::{MuStrategy, Settings};
+pub use solver::{KktMatrixRef, Solver};
+pub use types::{
+    IterationInfo, IterationObserver, Solution, SolverError, Statistics, Status, WarmStart,
+};

@@ -1,0 +1,268 @@
+//! Solver options, with IPOPT's names and defaults.
+//!
+//! Every tolerance refers to the quantities of Waechter and Biegler (2006): the scaled
+//! overall optimality error
+//!
+//! ```text
+//!     E_0 = max( ||grad L||_inf / s_d,  ||c(x)||_inf,  ||X Z e - mu_target e||_inf / s_c ),
+//!     s_d = max(s_max, (||y||_1 + ||z||_1) / (m + n_z)) / s_max,
+//!     s_c = max(s_max, ||z||_1 / n_z) / s_max,          s_max = 100,
+//! ```
+//!
+//! is compared with `tol`, and the unscaled dual infeasibility, constraint violation and
+//! complementarity with `dual_inf_tol`, `constr_viol_tol` and `compl_inf_tol`.
+
+use super::types::SolverError;
+
+/// How the barrier parameter `mu` is updated (IPOPT's `mu_strategy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MuStrategy {
+    /// Fiacco-McCormick: `mu` stays fixed until the barrier problem is solved to
+    /// `kappa_epsilon * mu`, then `mu <- max(tol/10, min(kappa_mu mu, mu^theta_mu))`.
+    #[default]
+    Monotone,
+    /// Nocedal, Waechter and Waltz (2009): each iteration `mu = sigma * avg(compl)` with
+    /// `sigma` from Mehrotra's probing heuristic, globalised by a KKT-error progress test
+    /// that falls back to monotone mode on insufficient progress.
+    Adaptive,
+}
+
+/// Options of the interior-point solver. IPOPT's option names and defaults where IPOPT
+/// has the option.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Desired scaled optimality error `E_0` (IPOPT `tol`, 1e-8).
+    pub tol: f64,
+    /// Scaled optimality error accepted after `acceptable_iter` consecutive iterations
+    /// (IPOPT `acceptable_tol`, 1e-6).
+    pub acceptable_tol: f64,
+    /// Consecutive acceptable iterations before `SolvedToAcceptableLevel`; 0 disables
+    /// the acceptable-level test (IPOPT `acceptable_iter`, 15).
+    pub acceptable_iter: usize,
+    /// Acceptable constraint violation (IPOPT `acceptable_constr_viol_tol`, 1e-2).
+    pub acceptable_constr_viol_tol: f64,
+    /// Acceptable unscaled dual infeasibility (IPOPT `acceptable_dual_inf_tol`, 1e10).
+    pub acceptable_dual_inf_tol: f64,
+    /// Acceptable complementarity (IPOPT `acceptable_compl_inf_tol`, 1e-2).
+    pub acceptable_compl_inf_tol: f64,
+    /// Absolute tolerance on the unscaled constraint violation (IPOPT
+    /// `constr_viol_tol`, 1e-4).
+    pub constr_viol_tol: f64,
+    /// Absolute tolerance on the unscaled dual infeasibility (IPOPT `dual_inf_tol`, 1).
+    pub dual_inf_tol: f64,
+    /// Absolute tolerance on the unscaled complementarity (IPOPT `compl_inf_tol`, 1e-4).
+    pub compl_inf_tol: f64,
+    /// Maximum number of iterations, restoration iterations included (IPOPT
+    /// `max_iter`, 3000).
+    pub max_iter: usize,
+    /// Maximum wall-clock time of one solve, in seconds (IPOPT `max_wall_time`, 1e20).
+    pub max_wall_time: f64,
+    /// Iterates with `||x||_inf` above this are declared diverging (IPOPT
+    /// `diverging_iterates_tol`, 1e20).
+    pub diverging_iterates_tol: f64,
+    /// Initial barrier parameter (IPOPT `mu_init`, 0.1).
+    pub mu_init: f64,
+    /// Barrier update strategy (IPOPT `mu_strategy`, default monotone).
+    pub mu_strategy: MuStrategy,
+    /// Final barrier parameter; with `mu_target > 0` the barrier never goes below it and
+    /// the termination tests use `X Z e - mu_target e` (IPOPT `mu_target`, 0).
+    pub mu_target: f64,
+    /// Monotone decrease factor (IPOPT `mu_linear_decrease_factor`, 0.2).
+    pub kappa_mu: f64,
+    /// Monotone superlinear exponent (IPOPT `mu_superlinear_decrease_power`, 1.5).
+    pub theta_mu: f64,
+    /// Barrier subproblem tolerance factor (IPOPT `barrier_tol_factor`, 10).
+    pub kappa_epsilon: f64,
+    /// Lower bound on the fraction-to-the-boundary parameter (IPOPT `tau_min`, 0.99).
+    pub tau_min: f64,
+    /// Absolute push of the initial point from its bounds (IPOPT `bound_push`, 1e-2).
+    pub bound_push: f64,
+    /// Relative push of the initial point inside two-sided bounds (IPOPT
+    /// `bound_frac`, 1e-2).
+    pub bound_frac: f64,
+    /// Initial value of the bound multipliers (IPOPT `bound_mult_init_val`, 1).
+    pub bound_mult_init_val: f64,
+    /// Least-squares constraint multipliers larger than this are discarded (set to 0)
+    /// (IPOPT `constr_mult_init_max`, 1e3; 0 means always start from 0).
+    pub constr_mult_init_max: f64,
+    /// Use the primal and dual values of a [`super::WarmStart`] as the initial point
+    /// (IPOPT `warm_start_init_point`, false). When false a warm start supplies only `x`.
+    pub warm_start_init_point: bool,
+    /// Absolute bound push of a warm-started primal point (IPOPT
+    /// `warm_start_bound_push`, 1e-3).
+    pub warm_start_bound_push: f64,
+    /// Relative bound push of a warm-started primal point (IPOPT
+    /// `warm_start_bound_frac`, 1e-3).
+    pub warm_start_bound_frac: f64,
+    /// Lower bound on warm-started bound multipliers (IPOPT
+    /// `warm_start_mult_bound_push`, 1e-3).
+    pub warm_start_mult_bound_push: f64,
+    /// Warm-started multipliers are clipped to `[-max, max]` (IPOPT
+    /// `warm_start_mult_init_max`, 1e6).
+    pub warm_start_mult_init_max: f64,
+    /// Safeguard of the bound multipliers, `z in [mu/(kappa_sigma s), kappa_sigma mu/s]`
+    /// after each step (IPOPT `kappa_sigma`, 1e10).
+    pub kappa_sigma: f64,
+    /// Maximum number of second-order corrections per line search (IPOPT `max_soc`, 4).
+    pub max_soc: usize,
+    /// Maximal number of iterative refinement steps per linear solve (IPOPT
+    /// `max_refinement_steps`, 10).
+    pub max_refinement_steps: usize,
+    /// Restoration phase penalty `rho` of the l1 infeasibility (IPOPT
+    /// `resto_penalty_parameter`, 1000).
+    pub resto_penalty_parameter: f64,
+    /// Required reduction of the infeasibility before the restoration phase returns
+    /// (IPOPT `required_infeasibility_reduction`, 0.9).
+    pub required_infeasibility_reduction: f64,
+    /// Verbosity of the iteration log: 0 is silent; 1 or more writes one line per
+    /// iteration to the log writer installed with [`super::Solver::set_log_writer`].
+    pub print_level: u8,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            tol: 1e-8,
+            acceptable_tol: 1e-6,
+            acceptable_iter: 15,
+            acceptable_constr_viol_tol: 1e-2,
+            acceptable_dual_inf_tol: 1e10,
+            acceptable_compl_inf_tol: 1e-2,
+            constr_viol_tol: 1e-4,
+            dual_inf_tol: 1.0,
+            compl_inf_tol: 1e-4,
+            max_iter: 3000,
+            max_wall_time: 1e20,
+            diverging_iterates_tol: 1e20,
+            mu_init: 0.1,
+            mu_strategy: MuStrategy::Monotone,
+            mu_target: 0.0,
+            kappa_mu: 0.2,
+            theta_mu: 1.5,
+            kappa_epsilon: 10.0,
+            tau_min: 0.99,
+            bound_push: 1e-2,
+            bound_frac: 1e-2,
+            bound_mult_init_val: 1.0,
+            constr_mult_init_max: 1e3,
+            warm_start_init_point: false,
+            warm_start_bound_push: 1e-3,
+            warm_start_bound_frac: 1e-3,
+            warm_start_mult_bound_push: 1e-3,
+            warm_start_mult_init_max: 1e6,
+            kappa_sigma: 1e10,
+            max_soc: 4,
+            max_refinement_steps: 10,
+            resto_penalty_parameter: 1000.0,
+            required_infeasibility_reduction: 0.9,
+            print_level: 0,
+        }
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), SolverError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(SolverError::InvalidSetting { field, value: v })
+    }
+}
+
+fn nonnegative(field: &'static str, v: f64) -> Result<(), SolverError> {
+    if v >= 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(SolverError::InvalidSetting { field, value: v })
+    }
+}
+
+fn open_unit(field: &'static str, v: f64) -> Result<(), SolverError> {
+    if v > 0.0 && v < 1.0 {
+        Ok(())
+    } else {
+        Err(SolverError::InvalidSetting { field, value: v })
+    }
+}
+
+impl Settings {
+    /// Checks every option's range.
+    ///
+    /// # Errors
+    /// [`SolverError::InvalidSetting`] naming the first offending field.
+    pub fn validate(&self) -> Result<(), SolverError> {
+        positive("tol", self.tol)?;
+        positive("acceptable_tol", self.acceptable_tol)?;
+        positive(
+            "acceptable_constr_viol_tol",
+            self.acceptable_constr_viol_tol,
+        )?;
+        positive("acceptable_dual_inf_tol", self.acceptable_dual_inf_tol)?;
+        positive("acceptable_compl_inf_tol", self.acceptable_compl_inf_tol)?;
+        positive("constr_viol_tol", self.constr_viol_tol)?;
+        positive("dual_inf_tol", self.dual_inf_tol)?;
+        positive("compl_inf_tol", self.compl_inf_tol)?;
+        if self.max_iter == 0 {
+            return Err(SolverError::InvalidSetting {
+                field: "max_iter",
+                value: 0.0,
+            });
+        }
+        if !(self.max_wall_time > 0.0) {
+            return Err(SolverError::InvalidSetting {
+                field: "max_wall_time",
+                value: self.max_wall_time,
+            });
+        }
+        positive("diverging_iterates_tol", self.diverging_iterates_tol)?;
+        positive("mu_init", self.mu_init)?;
+        nonnegative("mu_target", self.mu_target)?;
+        open_unit("kappa_mu", self.kappa_mu)?;
+        if !(self.theta_mu > 1.0 && self.theta_mu < 2.0) {
+            return Err(SolverError::InvalidSetting {
+                field: "theta_mu",
+                value: self.theta_mu,
+            });
+        }
+        positive("kappa_epsilon", self.kappa_epsilon)?;
+        open_unit("tau_min", self.tau_min)?;
+        positive("bound_push", self.bound_push)?;
+        if !(self.bound_frac > 0.0 && self.bound_frac <= 0.5) {
+            return Err(SolverError::InvalidSetting {
+                field: "bound_frac",
+                value: self.bound_frac,
+            });
+        }
+        positive("bound_mult_init_val", self.bound_mult_init_val)?;
+        nonnegative("constr_mult_init_max", self.constr_mult_init_max)?;
+        positive("warm_start_bound_push", self.warm_start_bound_push)?;
+        if !(self.warm_start_bound_frac > 0.0 && self.warm_start_bound_frac <= 0.5) {
+            return Err(SolverError::InvalidSetting {
+                field: "warm_start_bound_frac",
+                value: self.warm_start_bound_frac,
+            });
+        }
+        positive(
+            "warm_start_mult_bound_push",
+            self.warm_start_mult_bound_push,
+        )?;
+        positive("warm_start_mult_init_max", self.warm_start_mult_init_max)?;
+        if !(self.kappa_sigma >= 1.0 && self.kappa_sigma.is_finite()) {
+            return Err(SolverError::InvalidSetting {
+                field: "kappa_sigma",
+                value: self.kappa_sigma,
+            });
+        }
+        positive("resto_penalty_parameter", self.resto_penalty_parameter)?;
+        open_unit(
+            "required_infeasibility_reduction",
+            self.required_infeasibility_reduction,
+        )?;
+        if self.mu_target > 0.0 && self.mu_target > self.mu_init {
+            return Err(SolverError::InvalidSetting {
+                field: "mu_target",
+                value: self.mu_target,
+            });
+        }
+        Ok(())
+    }
+}

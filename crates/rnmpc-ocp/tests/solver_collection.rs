@@ -1,0 +1,101 @@
+//! The solver on the whole Hock-Schittkowski collection of `rnmpc_ocp::test_problems`
+//! (both barrier strategies) and on the outcome problems (infeasible, unbounded,
+//! degenerate, NaN callbacks, fixed variables, range constraints).
+
+use rnmpc_ocp::nlp::{MuStrategy, Settings, Solver, Status};
+use rnmpc_ocp::test_problems::hock_schittkowski;
+use rnmpc_ocp::test_problems::outcome::{Expected, outcome_problems};
+
+fn rel_err(f: f64, f_opt: f64) -> f64 {
+    (f - f_opt).abs() / f_opt.abs().max(1.0)
+}
+
+fn run_collection(strategy: MuStrategy) -> (usize, usize, Vec<String>) {
+    let mut failures = Vec::new();
+    let mut total_iter = 0;
+    let mut count = 0;
+    for mut p in hock_schittkowski() {
+        let settings = Settings {
+            mu_strategy: strategy,
+            ..Settings::default()
+        };
+        let mut solver = Solver::new(&*p.problem, settings).expect("valid problem");
+        let sol = solver.solve(&mut *p.problem, None).expect("solve runs");
+        count += 1;
+        total_iter += sol.statistics.iterations;
+        let ok_f = rel_err(sol.objective, p.f_opt) <= 1e-6
+            || p.other_local_minima
+                .iter()
+                .any(|&f| rel_err(sol.objective, f) <= 1e-6);
+        let line = format!(
+            "{:>6} {:?}: {:?} iters {} f {:.10e} (f* {:.10e}) viol {:.1e} resto {}",
+            p.name,
+            strategy,
+            sol.status,
+            sol.statistics.iterations,
+            sol.objective,
+            p.f_opt,
+            sol.constr_viol,
+            sol.statistics.restoration_iterations
+        );
+        eprintln!("{line}");
+        if !(sol.status.is_success() && ok_f && sol.constr_viol <= 1e-4) {
+            failures.push(line);
+        }
+    }
+    (count, total_iter, failures)
+}
+
+#[test]
+fn hock_schittkowski_monotone() {
+    let (count, iters, failures) = run_collection(MuStrategy::Monotone);
+    eprintln!("monotone: {count} problems, {iters} iterations in total");
+    assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));
+}
+
+#[test]
+fn hock_schittkowski_adaptive() {
+    let (count, iters, failures) = run_collection(MuStrategy::Adaptive);
+    eprintln!("adaptive: {count} problems, {iters} iterations in total");
+    assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));
+}
+
+#[test]
+fn outcome_problems_end_as_expected() {
+    let mut failures = Vec::new();
+    for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
+        for mut p in outcome_problems() {
+            let settings = Settings {
+                mu_strategy: strategy,
+                max_iter: 500,
+                ..Settings::default()
+            };
+            let mut solver = Solver::new(&*p.problem, settings).expect("valid problem");
+            let sol = solver.solve(&mut *p.problem, None).expect("solve runs");
+            let line = format!(
+                "{:>24} {:?}: {:?} iters {} (resto {}) f {:.10e} viol {:.1e}",
+                p.name,
+                strategy,
+                sol.status,
+                sol.statistics.iterations,
+                sol.statistics.restoration_iterations,
+                sol.objective,
+                sol.constr_viol
+            );
+            eprintln!("{line}");
+            let ok = match &p.expected {
+                Expected::Solved { f_opt, .. } => {
+                    sol.status.is_success()
+                        && rel_err(sol.objective, *f_opt) <= 1e-6
+                        && sol.constr_viol <= 1e-4
+                }
+                Expected::Infeasible => sol.status == Status::LocalInfeasibility,
+                Expected::Unbounded => !sol.status.is_success() && sol.statistics.iterations <= 500,
+            };
+            if !ok {
+                failures.push(line);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));
+}
