@@ -272,8 +272,9 @@ impl KktMatrix {
     }
 
     /// Solves `K x = b` (x overwrites `sol`) with up to `max_steps` refinement steps,
-    /// stopping when `||b - K x||_inf <= rel_tol * (||b||_inf + ||K||_inf ||x||_inf)`.
-    /// Returns the final relative residual (`inf` when the factor is unusable).
+    /// stopping when the componentwise backward error
+    /// `max_i |b - K x|_i / (|b|_i + (|K| |x|)_i)` is at most `rel_tol` or stagnates.
+    /// Returns that backward error (`inf` when the factor is unusable).
     pub fn solve_refined(
         &mut self,
         rhs: &[f64],
@@ -286,44 +287,76 @@ impl KktMatrix {
         }
         sol.copy_from_slice(rhs);
         self.raw_solve(sol);
-        let b_norm = inf_norm(rhs);
-        let k_norm = (if self.use_ref {
-            &self.ref_values
-        } else {
-            &self.values
-        })
-        .iter()
-        .fold(0.0f64, |a, v| a.max(v.abs()));
         let mut rel = f64::INFINITY;
         let mut prev = f64::INFINITY;
         for step in 0..=max_steps {
             let mut resid = std::mem::take(&mut self.resid);
-            self.multiply(sol, &mut resid);
-            for (r, b) in resid.iter_mut().zip(rhs) {
-                *r = b - *r;
+            let mut denom = std::mem::take(&mut self.corr);
+            {
+                let vals = if self.use_ref { &self.ref_values } else { &self.values };
+                sym_lower_mul_with_abs(&self.col_ptr, &self.row_idx, vals, sol, &mut resid, &mut denom);
             }
-            let r_norm = inf_norm(&resid);
-            let scale = b_norm + k_norm * inf_norm(sol);
-            rel = if scale > 0.0 { r_norm / scale } else { r_norm };
+            rel = 0.0;
+            for i in 0..resid.len() {
+                let r = rhs[i] - resid[i];
+                resid[i] = r;
+                let d = rhs[i].abs() + denom[i];
+                let e = if d > 0.0 { r.abs() / d } else { r.abs() };
+                if !(e <= rel) {
+                    rel = e;
+                }
+            }
             if !rel.is_finite() {
                 self.resid = resid;
+                self.corr = denom;
                 return f64::INFINITY;
             }
             if rel <= rel_tol || step == max_steps || (step > 0 && rel > 0.5 * prev) {
                 self.resid = resid;
+                self.corr = denom;
                 break;
             }
             prev = rel;
-            let mut corr = std::mem::take(&mut self.corr);
-            corr.copy_from_slice(&resid);
+            denom.copy_from_slice(&resid);
             self.resid = resid;
-            self.raw_solve(&mut corr);
-            for (s, c) in sol.iter_mut().zip(&corr) {
+            self.raw_solve(&mut denom);
+            for (s, c) in sol.iter_mut().zip(&denom) {
                 *s += c;
             }
-            self.corr = corr;
+            self.corr = denom;
         }
         rel
+    }
+}
+
+/// `out = A v` and `abs_out = |A| |v|` for a symmetric matrix given by its lower
+/// triangle in CSC.
+fn sym_lower_mul_with_abs(
+    col_ptr: &[usize],
+    row_idx: &[usize],
+    values: &[f64],
+    v: &[f64],
+    out: &mut [f64],
+    abs_out: &mut [f64],
+) {
+    out.fill(0.0);
+    abs_out.fill(0.0);
+    for j in 0..v.len() {
+        let vj = v[j];
+        let mut acc = 0.0;
+        let mut acc_abs = 0.0;
+        for p in col_ptr[j]..col_ptr[j + 1] {
+            let i = row_idx[p];
+            let a = values[p];
+            out[i] += a * vj;
+            abs_out[i] += (a * vj).abs();
+            if i != j {
+                acc += a * v[i];
+                acc_abs += (a * v[i]).abs();
+            }
+        }
+        out[j] += acc;
+        abs_out[j] += acc_abs;
     }
 }
 

@@ -467,6 +467,11 @@ impl Solver {
             Some(w) => self.outer.x_full.copy_from_slice(&w.x),
             None => problem.initial_point(&mut self.outer.x_full),
         }
+        for j in 0..self.n {
+            if self.outer.col_free[j] == NONE {
+                self.outer.x_full[j] = self.x_l[j];
+            }
+        }
         for (jf, &j) in self.outer.xf.iter().enumerate() {
             let v = self.outer.x_full[j];
             self.outer.x[jf] = if v.is_finite() { v } else { 0.0 };

@@ -95,7 +95,7 @@ impl Nlp for Hs071 {
 }
 
 /// A banded equality-constrained chain: `min sum (x_i - 1)^2 + x_i^4 / 4`
-/// s.t. `x_{i+1} - x_i - 0.1 sin(x_i) = 0`, `x_0 = 0.5` (as a fixed variable),
+/// s.t. `x_{i+1} - x_i / 2 - 0.1 sin(x_i) = 0`, `x_0 = 0.5` (as a fixed variable),
 /// `-2 <= x_i <= 2`. Allocation-free, `n` variables, `n - 1` constraints.
 #[derive(Debug, Clone)]
 pub struct Chain {
@@ -152,13 +152,13 @@ impl Nlp for Chain {
     }
     fn constraints(&mut self, x: &[f64], g: &mut [f64]) -> EvalResult<()> {
         for i in 0..self.n - 1 {
-            g[i] = x[i + 1] - x[i] - 0.1 * x[i].sin();
+            g[i] = x[i + 1] - 0.5 * x[i] - 0.1 * x[i].sin();
         }
         Ok(())
     }
     fn jacobian_values(&mut self, x: &[f64], v: &mut [f64]) -> EvalResult<()> {
         for i in 0..self.n - 1 {
-            v[2 * i] = -1.0 - 0.1 * x[i].cos();
+            v[2 * i] = -0.5 - 0.1 * x[i].cos();
             v[2 * i + 1] = 1.0;
         }
         Ok(())
