@@ -407,7 +407,7 @@ impl DomainFailure {
     }
 
     fn guard(&self, x: &[f64]) -> EvalResult<()> {
-        if self.mode == FailureMode::ReturnError && !(x[0] > 0.0) {
+        if self.mode == FailureMode::ReturnError && (x[0].is_nan() || x[0] <= 0.0) {
             Err(EvalError)
         } else {
             Ok(())
