@@ -1,7 +1,7 @@
 //! Test problems with published or known solutions, for the NLP solver's tests and
 //! benchmarks.
 //!
-//! Every problem here is an [`Nlp`](crate::nlp::Nlp):
+//! Every problem here is an [`Nlp`]:
 //!
 //! ```text
 //!     min_x  f(x)   s.t.   g_l <= g(x) <= g_u,   x_l <= x <= x_u.
@@ -15,7 +15,7 @@
 //!   with fixed variables, with equality and range constraint bounds.
 //! - [`ocp`]: a scalable discretised optimal-control problem ([`UnicycleTracking`]) with
 //!   hand-coded sparse derivatives and a banded KKT structure, for benchmarks.
-//! - [`check`]: finite-difference and structure checks of any [`Nlp`](crate::nlp::Nlp).
+//! - [`check`]: finite-difference and structure checks of any [`Nlp`].
 //!
 //! Nothing here depends on the solver.
 
