@@ -50,14 +50,20 @@ fn warm_solves_do_not_allocate() {
     for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
         // HS071: cold solve, then a second cold solve and a warm-started solve
         let mut p = Hs071::default();
-        let settings = Settings { mu_strategy: strategy, ..Settings::default() };
+        let settings = Settings {
+            mu_strategy: strategy,
+            ..Settings::default()
+        };
         let mut solver = Solver::new(&p, settings).unwrap();
         let first = solver.solve(&mut p, None).unwrap().status;
         assert_eq!(first, Status::Solved);
         let warm = WarmStart::from_solution(solver.solution());
         let (st, n_alloc) = count(|| solver.solve(&mut p, None).map(|s| s.status));
         assert_eq!(st.unwrap(), Status::Solved);
-        assert_eq!(n_alloc, 0, "HS071 {strategy:?}: second solve allocated {n_alloc} times");
+        assert_eq!(
+            n_alloc, 0,
+            "HS071 {strategy:?}: second solve allocated {n_alloc} times"
+        );
         let mut ws_settings = solver.settings().clone();
         ws_settings.warm_start_init_point = true;
         ws_settings.mu_init = 1e-6;
@@ -65,7 +71,10 @@ fn warm_solves_do_not_allocate() {
         p.eq_shift = 0.01;
         let (st, n_alloc) = count(|| solver.solve(&mut p, Some(&warm)).map(|s| s.status));
         assert!(st.unwrap().is_success());
-        assert_eq!(n_alloc, 0, "HS071 {strategy:?}: warm start allocated {n_alloc} times");
+        assert_eq!(
+            n_alloc, 0,
+            "HS071 {strategy:?}: warm start allocated {n_alloc} times"
+        );
         // the final KKT solve is allocation-free too
         let mut rx = vec![1.0; 4];
         let mut rg = vec![1.0; 2];
@@ -75,19 +84,39 @@ fn warm_solves_do_not_allocate() {
 
         // a banded chain with a fixed variable
         let mut c = Chain { n: 200, x0: 0.5 };
-        let mut solver = Solver::new(&c, Settings { mu_strategy: strategy, ..Settings::default() }).unwrap();
+        let mut solver = Solver::new(
+            &c,
+            Settings {
+                mu_strategy: strategy,
+                ..Settings::default()
+            },
+        )
+        .unwrap();
         assert!(solver.solve(&mut c, None).unwrap().status.is_success());
         c.x0 = 0.6;
         let (st, n_alloc) = count(|| solver.solve(&mut c, None).map(|s| s.status));
         assert!(st.unwrap().is_success());
-        assert_eq!(n_alloc, 0, "chain {strategy:?}: second solve allocated {n_alloc} times");
+        assert_eq!(
+            n_alloc, 0,
+            "chain {strategy:?}: second solve allocated {n_alloc} times"
+        );
 
         // the scalable OCP of test_problems (larger KKT, possibly supernodal)
         let mut o = UnicycleTracking::new(60);
-        let mut solver = Solver::new(&o, Settings { mu_strategy: strategy, ..Settings::default() }).unwrap();
+        let mut solver = Solver::new(
+            &o,
+            Settings {
+                mu_strategy: strategy,
+                ..Settings::default()
+            },
+        )
+        .unwrap();
         assert!(solver.solve(&mut o, None).unwrap().status.is_success());
         let (st, n_alloc) = count(|| solver.solve(&mut o, None).map(|s| s.status));
         assert!(st.unwrap().is_success());
-        assert_eq!(n_alloc, 0, "OCP {strategy:?}: second solve allocated {n_alloc} times");
+        assert_eq!(
+            n_alloc, 0,
+            "OCP {strategy:?}: second solve allocated {n_alloc} times"
+        );
     }
 }

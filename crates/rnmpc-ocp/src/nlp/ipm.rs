@@ -180,8 +180,6 @@ pub(crate) struct Ipm {
     n_bounds: usize,
     pub jac_k: Vec<usize>,
     pub jac_j: Vec<usize>,
-    pub hess_rows: Vec<usize>,
-    pub hess_cols: Vec<usize>,
     pub kkt: KktMatrix,
     // evaluations
     pub x_full: Vec<f64>,
@@ -360,8 +358,6 @@ impl Ipm {
             n_bounds: 0,
             jac_k,
             jac_j,
-            hess_rows: hess_rows.to_vec(),
-            hess_cols: hess_cols.to_vec(),
             kkt,
             x_full: z(n),
             lam_full: z(m),
@@ -694,10 +690,8 @@ impl Ipm {
             };
             self.rg[k] = 0.0;
         }
-        if self.solve_full(set, false) {
-            if inf_norm(&self.dy) <= cap {
-                self.y.copy_from_slice(&self.dy);
-            }
+        if self.solve_full(set, false) && inf_norm(&self.dy) <= cap {
+            self.y.copy_from_slice(&self.dy);
         }
     }
 
@@ -1470,7 +1464,6 @@ impl Ipm {
             if let Some((th_t, phi_t)) = tr {
                 let (ok, ft) = self.acceptable(alpha, theta, phi, gpd, th_t, phi_t);
                 if ok {
-                    accepted = true;
                     ftype_step = ft;
                     break;
                 }
@@ -1602,10 +1595,10 @@ impl Ipm {
             };
             ctx.out.emit(&info);
 
-            if let Some(rc) = resto {
-                if self.resto_point_acceptable(rc, set) {
-                    return RunEnd::RestoSuccess;
-                }
+            if let Some(rc) = resto
+                && self.resto_point_acceptable(rc, set)
+            {
+                return RunEnd::RestoSuccess;
             }
             let viol = self.constr_viol();
             if e0 <= set.tol

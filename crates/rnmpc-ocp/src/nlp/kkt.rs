@@ -182,11 +182,6 @@ impl KktMatrix {
         self.l_values.len()
     }
 
-    /// True when the last factorisation succeeded.
-    pub fn is_factored(&self) -> bool {
-        self.factored
-    }
-
     /// Numeric `L D L^T` of the current values, and the inertia of `D`.
     pub fn factor(&mut self) -> FactorOutcome {
         self.factored = false;
@@ -253,16 +248,6 @@ impl KktMatrix {
         FactorOutcome::Ok(inertia)
     }
 
-    /// `out = K v` with the stored lower triangle.
-    pub fn multiply(&self, v: &[f64], out: &mut [f64]) {
-        let vals = if self.use_ref {
-            &self.ref_values
-        } else {
-            &self.values
-        };
-        sym_lower_mul(&self.col_ptr, &self.row_idx, vals, v, out);
-    }
-
     fn raw_solve(&mut self, rhs: &mut [f64]) {
         let f = LdltRef::new(&self.symbolic, &self.l_values);
         let n = rhs.len();
@@ -293,8 +278,19 @@ impl KktMatrix {
             let mut resid = std::mem::take(&mut self.resid);
             let mut denom = std::mem::take(&mut self.corr);
             {
-                let vals = if self.use_ref { &self.ref_values } else { &self.values };
-                sym_lower_mul_with_abs(&self.col_ptr, &self.row_idx, vals, sol, &mut resid, &mut denom);
+                let vals = if self.use_ref {
+                    &self.ref_values
+                } else {
+                    &self.values
+                };
+                sym_lower_mul_with_abs(
+                    &self.col_ptr,
+                    &self.row_idx,
+                    vals,
+                    sol,
+                    &mut resid,
+                    &mut denom,
+                );
             }
             rel = 0.0;
             for i in 0..resid.len() {
@@ -302,7 +298,7 @@ impl KktMatrix {
                 resid[i] = r;
                 let d = rhs[i].abs() + denom[i];
                 let e = if d > 0.0 { r.abs() / d } else { r.abs() };
-                if !(e <= rel) {
+                if e > rel || e.is_nan() {
                     rel = e;
                 }
             }

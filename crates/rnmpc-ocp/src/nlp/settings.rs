@@ -207,7 +207,7 @@ impl Settings {
                 value: 0.0,
             });
         }
-        if !(self.max_wall_time > 0.0) {
+        if self.max_wall_time.is_nan() || self.max_wall_time <= 0.0 {
             return Err(SolverError::InvalidSetting {
                 field: "max_wall_time",
                 value: self.max_wall_time,

@@ -121,7 +121,7 @@ impl std::fmt::Debug for Solver {
 
 fn check_bounds(x_l: &[f64], x_u: &[f64], g_l: &[f64], g_u: &[f64]) -> Result<(), SolverError> {
     for j in 0..x_l.len() {
-        if !(x_l[j] <= x_u[j]) {
+        if x_l[j].is_nan() || x_u[j].is_nan() || x_l[j] > x_u[j] {
             return Err(SolverError::InconsistentVariableBounds {
                 index: j,
                 lower: x_l[j],
@@ -130,7 +130,7 @@ fn check_bounds(x_l: &[f64], x_u: &[f64], g_l: &[f64], g_u: &[f64]) -> Result<()
         }
     }
     for i in 0..g_l.len() {
-        if !(g_l[i] <= g_u[i]) {
+        if g_l[i].is_nan() || g_u[i].is_nan() || g_l[i] > g_u[i] {
             return Err(SolverError::InconsistentConstraintBounds {
                 index: i,
                 lower: g_l[i],
@@ -531,7 +531,6 @@ impl Solver {
             }
         };
         let iterations = ctx.iter;
-        drop(ctx);
         // final KKT system needs the Hessian at the final iterate
         let finite = self.outer.x.iter().all(|v| v.is_finite()) && self.outer.f.is_finite();
         if finite && status != Status::InvalidNumber && self.outer.evaluate_hessian(prob) {
@@ -808,7 +807,7 @@ fn restoration(
     }
     // p = c + n can underflow to 0 by cancellation: keep it strictly positive
     for k in 0..ma {
-        if !(inner.x[nfo + k] > 0.0) {
+        if inner.x[nfo + k].is_nan() || inner.x[nfo + k] <= 0.0 {
             inner.x[nfo + k] = 1e-12 * mu_r.max(1.0);
         }
     }
