@@ -156,7 +156,7 @@ fn initial_point_is_within_bounds_and_clear_of_the_obstacle() {
 #[test]
 fn reference_runs_through_the_obstacle() {
     // The straight reference at speed v_ref enters the obstacle, so the obstacle
-    // constraint binds at the solution (for horizons of at least 12 steps).
+    // constraint binds at the solution.
     let nlp = UnicycleTracking::new(15);
     let p = nlp.params();
     let inside = (0..=15).any(|k| {

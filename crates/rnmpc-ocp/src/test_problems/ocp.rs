@@ -24,8 +24,14 @@
 //! ```
 //!
 //! with the reference `r_k = (v_ref h k, 0)`, which runs straight through the obstacle
-//! (centre `o`, radius `rho`), so the obstacle constraint is active at the solution for
-//! every horizon of at least 12 steps.
+//! (centre `o`, radius `rho`), so the obstacle constraint is active at the solution (at
+//! stages 9 and 10, or 10 and 11, passing below the obstacle). An independent local
+//! solver (SLSQP, from the same initial point) found these local optima with the default
+//! parameters:
+//!
+//! | `N` | 11 | 12 | 15 | 30 | 60 |
+//! | --- | --- | --- | --- | --- | --- |
+//! | `f*` | 1.0806431673 | 1.2162621636 | 1.1169011790 | 0.9699753581 | 0.9830149135 |
 //!
 //! Variables are stage-major, `z = (s_0, u_0, s_1, u_1, ..., s_{N-1}, u_{N-1}, s_N)`
 //! (`n = 5N + 3`), and so are the constraints (`m = 4N + 3`: the initial condition, then
