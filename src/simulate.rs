@@ -81,10 +81,7 @@ fn lap_report(scenario: &Scenario, run: &ClosedLoopRun) -> String {
     let mut s = format!(
         "scenario `{}`, seed {}, {} laps of {} steps, Kanayama tracking law\n\
          lap          J  violating steps  max h   min clearance\n",
-        scenario.name,
-        scenario.seeds.base,
-        scenario.laps,
-        scenario.reference.lap_steps
+        scenario.name, scenario.seeds.base, scenario.laps, scenario.reference.lap_steps
     );
     for lap in &run.laps {
         let _ = writeln!(

@@ -1,0 +1,1173 @@
+//! The approximate robust NMPC (and the nominal NMPC) as an [`Nlp`].
+//!
+//! For a model `f(x, u, d)` with stage cost `l`, terminal cost `T` and constraints
+//! `h(x, u) <= 0`, horizon `N`, discount `gamma`, state `s` and parameters
+//! `theta = {M, dbar, Lambda, sigma}`, the robust scheme is
+//!
+//! ```text
+//!   min   sum_{k<N} gamma^k (l(x_k, u_k) + phi_k + w' zeta_k) + gamma^N (T(x_N) + w_f' zeta_N)
+//!   s.t.  x_0 = s,   x_{k+1} = f(x_k, u_k, dbar_k),
+//!         Sigma_{k+1} = A_k Sigma_k A_k' + B_k Lambda B_k',   Sigma_0 = 0,
+//!         h_j(x_k, u_k) + m(sigma_k) r(b_kj' Sigma_k b_kj) <= zeta_kj   (k >= 1),
+//!         h_j(x_0, u_0) <= zeta_0j,   u_lo <= u_k <= u_hi,   zeta_k >= 0,
+//! ```
+//!
+//! with `A_k = df/dx - df/du K_k`, `B_k = df/dd` at `(x_k, u_k, dbar_k)`,
+//! `b_kj = (dh_j/dx - dh_j/du K_k)'` at `(x_k, u_k)` (`K_N = 0`),
+//! `phi_k = Tr(H_k M Sigma_k)` with `H_k = d2l/dx2` at the stage's reference (constant `2Q`
+//! for a quadratic cost), margin `m(sigma) = sqrt(2 sigma)` or `sigma`, and the C1-guarded
+//! root `r(q) = sqrt(q + eps)` for `q >= 0`, `sqrt(eps) exp(q / (2 eps))` for `q < 0`
+//! (iterates may make `Sigma_k` indefinite). At `k = N` the constraint `h(x_N, u)` is
+//! evaluated with `u = u_ref_{N-1}` (the robot's obstacles do not depend on `u`).
+//!
+//! `V(s)` is the optimal value, `pi(s) = u_0*`; `Q(s, a)` is the same NLP with `u_0` fixed
+//! to `a` through equal bounds (a fixed variable, removed from the KKT system, so an
+//! action on an input bound does not break LICQ). The nominal scheme drops `Sigma`, the
+//! covariance rows and the margins.
+//!
+//! Derivatives come from `rnmpc-model`'s forward-mode AD applied stage by stage to one
+//! generic function of the stage block `z_k = (x_k, u_k, Sigma_k)` and the stage
+//! parameters `p_k = (dbar_k, Lambda, sigma_k, M)`: the Jacobian and the Hessian of the
+//! Lagrangian in `z_k` for the solver, and the derivatives in `(z_k, p_k)` for the
+//! sensitivities ([`RobustOcp::stage_parameter_derivatives`]).
+
+use rnmpc_model::ad::{
+    ConstraintsFn, ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, jacobian,
+};
+use rnmpc_model::covariance::{packed_index, packed_len, propagate_covariance};
+use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
+use smallvec::SmallVec;
+
+use super::config::{FeedbackGain, Margin, OcpConfig, OcpError, Scheme};
+use super::layout::Layout;
+use super::lqr::lqr_gains;
+use crate::nlp::{EvalError, EvalResult, Nlp, Solution, WarmStart};
+
+type Buf<T> = SmallVec<[T; 32]>;
+
+/// The model-side ingredients of an OCP.
+#[derive(Debug, Clone)]
+pub struct OcpModel<F, L, T, H> {
+    /// Dynamics `f(x, u, d)`.
+    pub dynamics: F,
+    /// Stage cost `l(x, u; r)`.
+    pub stage_cost: L,
+    /// Terminal cost `T(x; r)`.
+    pub terminal_cost: T,
+    /// Constraints `h(x, u) <= 0`.
+    pub constraints: H,
+}
+
+/// Everything the stage functions read (immutable during an evaluation).
+#[derive(Debug, Clone)]
+struct Core<F, L, T, H> {
+    model: OcpModel<F, L, T, H>,
+    config: OcpConfig,
+    layout: Layout,
+    state: Vec<f64>,
+    action: Option<Vec<f64>>,
+    x_ref: Vec<f64>,
+    u_ref: Vec<f64>,
+    gains: Vec<f64>,
+    cost_hessians: Vec<f64>,
+    theta: Vec<f64>,
+    /// Column indices of each stage's block `z_k`.
+    blocks: Vec<Vec<usize>>,
+    discounts: Vec<f64>,
+}
+
+/// Evaluation scratch (allocated once).
+#[derive(Debug, Clone)]
+struct Scratch {
+    jac: Vec<f64>,
+    hess: Vec<f64>,
+    grad: Vec<f64>,
+    rows: Vec<f64>,
+}
+
+/// The robust (or nominal) NMPC as an NLP; see the module docs.
+#[derive(Debug, Clone)]
+pub struct RobustOcp<F, L, T, H> {
+    core: Core<F, L, T, H>,
+    scratch: Scratch,
+    jac_rows: Vec<usize>,
+    jac_cols: Vec<usize>,
+    hess_rows: Vec<usize>,
+    hess_cols: Vec<usize>,
+}
+
+/// Parameters of one stage: `p = (dbar (nd), Lambda packed, sigma, M (nx^2))`.
+#[derive(Debug, Clone, Copy)]
+struct ParamOffsets {
+    dbar: usize,
+    lambda: usize,
+    sigma: usize,
+    m: usize,
+    len: usize,
+}
+
+fn param_offsets(nx: usize, nd: usize) -> ParamOffsets {
+    let lambda = nd;
+    let sigma = lambda + packed_len(nd);
+    let m = sigma + 1;
+    ParamOffsets {
+        dbar: 0,
+        lambda,
+        sigma,
+        m,
+        len: m + nx * nx,
+    }
+}
+
+/// The guarded root `r(q)`.
+fn guarded_sqrt<S: Scalar>(q: S, eps: f64) -> S {
+    if q.value() >= 0.0 {
+        (q + eps).sqrt()
+    } else {
+        (q * (0.5 / eps)).exp() * eps.sqrt()
+    }
+}
+
+impl<F, L, T, H> Core<F, L, T, H>
+where
+    F: Dynamics,
+    L: StageCost,
+    T: TerminalCost,
+    H: InequalityConstraints,
+{
+    fn dims(&self) -> (usize, usize, usize, usize, usize) {
+        let l = &self.layout;
+        (l.nx, l.nu, l.nd, l.nh, l.ns)
+    }
+
+    /// Length of `z_k`.
+    fn block_len(&self, k: usize) -> usize {
+        self.blocks[k].len()
+    }
+
+    /// Number of nonlinear rows of stage `k`: obstacles, dynamics, covariance.
+    fn rows_len(&self, k: usize) -> usize {
+        let (nx, _, _, nh, ns) = self.dims();
+        nh + if k < self.layout.horizon { nx + ns } else { 0 }
+    }
+
+    /// The stage parameters `p_k` from `theta` (unused entries zero).
+    fn stage_params(&self, k: usize, p: &mut Buf<f64>) {
+        let (nx, _, nd, _, _) = self.dims();
+        let po = param_offsets(nx, nd);
+        let tl = &self.layout.theta;
+        p.clear();
+        p.resize(po.len, 0.0);
+        if k < self.layout.horizon {
+            p[po.dbar..po.dbar + nd].copy_from_slice(&self.theta[tl.dbar(k)..tl.dbar(k) + nd]);
+        }
+        let nl = packed_len(nd);
+        p[po.lambda..po.lambda + nl].copy_from_slice(&self.theta[tl.lambda()..tl.lambda() + nl]);
+        if k >= 1 {
+            p[po.sigma] = self.theta[tl.sigma(k)];
+        }
+        p[po.m..po.m + nx * nx].copy_from_slice(&self.theta[..nx * nx]);
+    }
+
+    /// Splits `z_k` into `(x, u, Sigma)`; `u` and `Sigma` default to the terminal input
+    /// and zero where the stage has none.
+    fn split<'a, S: Scalar>(
+        &self,
+        k: usize,
+        z: &'a [S],
+        u_buf: &'a mut Buf<S>,
+        sigma_buf: &'a mut Buf<S>,
+    ) -> (&'a [S], &'a [S], &'a [S]) {
+        let (nx, nu, _, _, ns) = self.dims();
+        let v = &self.layout.variables[k];
+        let (x, rest) = z.split_at(nx);
+        let (u, rest): (&[S], &[S]) = if v.has_u {
+            rest.split_at(nu)
+        } else {
+            u_buf.clear();
+            let n = self.layout.horizon;
+            u_buf.extend(self.u_ref[(n - 1) * nu..n * nu].iter().map(|&c| S::cst(c)));
+            (&u_buf[..], rest)
+        };
+        let sigma: &[S] = if v.has_sigma {
+            &rest[..ns]
+        } else {
+            sigma_buf.clear();
+            sigma_buf.resize(packed_len(nx), S::cst(0.0));
+            &sigma_buf[..]
+        };
+        (x, u, sigma)
+    }
+
+    /// Nonlinear parts of the stage's rows: `[h + margin (nh) | -f (nx) | -c (ns)]`.
+    fn stage_rows<S: Scalar>(&self, k: usize, z: &[S], p: &[S], out: &mut [S]) {
+        let (nx, nu, nd, nh, ns) = self.dims();
+        let n = self.layout.horizon;
+        let po = param_offsets(nx, nd);
+        let (mut ub, mut sb) = (Buf::new(), Buf::new());
+        let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
+        let robust = self.layout.robust();
+        // Obstacles.
+        self.model.constraints.eval(x, u, &mut out[..nh]);
+        if robust && k >= 1 {
+            let mut xu: Buf<S> = SmallVec::new();
+            xu.extend_from_slice(x);
+            xu.extend_from_slice(u);
+            let hf = ConstraintsFn {
+                constraints: &self.model.constraints,
+                nx,
+                nu,
+            };
+            let mut hv: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
+            let mut jac: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * (nx + nu));
+            jacobian(&hf, &xu, &mut hv, &mut jac);
+            let sig = p[po.sigma];
+            let margin = match self.config.margin {
+                Margin::Paper => (sig * 2.0).sqrt(),
+                Margin::Radius => sig,
+            };
+            for j in 0..nh {
+                let row = &jac[j * (nx + nu)..(j + 1) * (nx + nu)];
+                let mut b: Buf<S> = SmallVec::with_capacity(nx);
+                for i in 0..nx {
+                    let mut bi = row[i];
+                    if k < n {
+                        for c in 0..nu {
+                            bi -= row[nx + c] * self.gains[k * nu * nx + c * nx + i];
+                        }
+                    }
+                    b.push(bi);
+                }
+                let mut q = S::cst(0.0);
+                for a in 0..nx {
+                    for c in 0..nx {
+                        q += b[a] * sigma[packed_index(nx, a, c)] * b[c];
+                    }
+                }
+                out[j] += margin * guarded_sqrt(q, self.config.sqrt_eps);
+            }
+        }
+        if k < n {
+            let d = &p[po.dbar..po.dbar + nd];
+            let (dyn_out, rest) = out[nh..].split_at_mut(nx);
+            self.model.dynamics.next_state(x, u, d, dyn_out);
+            for v in dyn_out.iter_mut() {
+                *v = -*v;
+            }
+            if robust {
+                let lambda = &p[po.lambda..po.lambda + packed_len(nd)];
+                let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
+                let cov_out = &mut rest[..ns];
+                propagate_covariance(&self.model.dynamics, x, u, d, gain, sigma, lambda, cov_out);
+                for v in cov_out.iter_mut() {
+                    *v = -*v;
+                }
+            }
+        }
+    }
+
+    /// Nonlinear part of the stage's objective (without slacks).
+    fn stage_objective<S: Scalar>(&self, k: usize, z: &[S], p: &[S]) -> S {
+        let (nx, nu, nd, _, _) = self.dims();
+        let n = self.layout.horizon;
+        let gk = self.discounts[k];
+        let x = &z[..nx];
+        let x_ref = &self.x_ref[k * nx..(k + 1) * nx];
+        if k == n {
+            return self.model.terminal_cost.terminal_cost(x, x_ref) * gk;
+        }
+        let u = &z[nx..nx + nu];
+        let u_ref = &self.u_ref[k * nu..(k + 1) * nu];
+        let mut cost = self.model.stage_cost.stage_cost(x, u, x_ref, u_ref);
+        if self.layout.variables[k].has_sigma {
+            // phi = Tr(H M Sigma) = sum_ij (H M)_ij Sigma_ji
+            let po = param_offsets(nx, nd);
+            let sigma = &z[nx + nu..];
+            let h = &self.cost_hessians[k * nx * nx..(k + 1) * nx * nx];
+            for i in 0..nx {
+                for j in 0..nx {
+                    let mut hm = S::cst(0.0);
+                    for l in 0..nx {
+                        hm += p[po.m + l * nx + j] * h[i * nx + l];
+                    }
+                    cost += hm * sigma[packed_index(nx, j, i)];
+                }
+            }
+        }
+        cost * gk
+    }
+}
+
+/// What a [`StageEval`] evaluates.
+#[derive(Debug, Clone, Copy)]
+enum Kind<'a> {
+    Rows,
+    Objective,
+    Lagrangian { obj_factor: f64, weights: &'a [f64] },
+}
+
+/// One stage's functions, of `z_k` (parameters fixed) or of `(z_k, p_k)`.
+struct StageEval<'a, F, L, T, H> {
+    core: &'a Core<F, L, T, H>,
+    k: usize,
+    params: &'a [f64],
+    with_params: bool,
+    kind: Kind<'a>,
+}
+
+impl<F, L, T, H> StageEval<'_, F, L, T, H>
+where
+    F: Dynamics,
+    L: StageCost,
+    T: TerminalCost,
+    H: InequalityConstraints,
+{
+    fn nz(&self) -> usize {
+        self.core.block_len(self.k)
+    }
+
+    fn with_p<S: Scalar, R>(&self, input: &[S], body: impl FnOnce(&[S], &[S]) -> R) -> R {
+        let nz = self.nz();
+        if self.with_params {
+            body(&input[..nz], &input[nz..])
+        } else {
+            let p: Buf<S> = self.params.iter().map(|&v| S::cst(v)).collect();
+            body(input, &p)
+        }
+    }
+}
+
+impl<F, L, T, H> VectorFunction for StageEval<'_, F, L, T, H>
+where
+    F: Dynamics,
+    L: StageCost,
+    T: TerminalCost,
+    H: InequalityConstraints,
+{
+    fn input_dim(&self) -> usize {
+        self.nz()
+            + if self.with_params {
+                self.params.len()
+            } else {
+                0
+            }
+    }
+    fn output_dim(&self) -> usize {
+        self.core.rows_len(self.k)
+    }
+    fn eval<S: Scalar>(&self, input: &[S], out: &mut [S]) {
+        self.with_p(input, |z, p| self.core.stage_rows(self.k, z, p, out));
+    }
+}
+
+impl<F, L, T, H> ScalarFunction for StageEval<'_, F, L, T, H>
+where
+    F: Dynamics,
+    L: StageCost,
+    T: TerminalCost,
+    H: InequalityConstraints,
+{
+    fn input_dim(&self) -> usize {
+        VectorFunction::input_dim(self)
+    }
+    fn eval<S: Scalar>(&self, input: &[S]) -> S {
+        self.with_p(input, |z, p| match self.kind {
+            Kind::Objective => self.core.stage_objective(self.k, z, p),
+            Kind::Rows => S::cst(0.0),
+            Kind::Lagrangian {
+                obj_factor,
+                weights,
+            } => {
+                let mut acc = self.core.stage_objective(self.k, z, p) * obj_factor;
+                let m = self.core.rows_len(self.k);
+                let mut rows: Buf<S> = SmallVec::from_elem(S::cst(0.0), m);
+                self.core.stage_rows(self.k, z, p, &mut rows);
+                for (r, w) in rows.iter().zip(weights) {
+                    acc += *r * *w;
+                }
+                acc
+            }
+        })
+    }
+}
+
+/// Derivatives of one stage's Lagrangian piece in `(z_k, p_k)`, for sensitivities.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageParameterDerivatives {
+    /// Global variable indices of `z_k`.
+    pub block: Vec<usize>,
+    /// For each entry of `p_k`, its index in `theta` (or `None` if the stage does not use
+    /// it).
+    pub theta_index: Vec<Option<usize>>,
+    /// Gradient of the stage Lagrangian in `(z_k, p_k)`.
+    pub gradient: Vec<f64>,
+    /// Hessian of the stage Lagrangian in `(z_k, p_k)`, full, row-major.
+    pub hessian: Vec<f64>,
+    /// Jacobian of the stage's nonlinear rows in `(z_k, p_k)`, row-major; row `i` is
+    /// constraint row `rows_offset + i`.
+    pub rows_jacobian: Vec<f64>,
+    /// First constraint row of the stage's nonlinear rows.
+    pub rows_offset: usize,
+}
+
+impl<F, L, T, H> RobustOcp<F, L, T, H>
+where
+    F: Dynamics,
+    L: StageCost,
+    T: TerminalCost,
+    H: InequalityConstraints,
+{
+    /// Builds the OCP's structure for `model` and `config`. Call
+    /// [`RobustOcp::set_problem`] and [`RobustOcp::set_theta`] before solving (the state,
+    /// the reference window and `theta` start at zero).
+    ///
+    /// # Errors
+    /// [`OcpError::InvalidOption`] for a bad configuration.
+    pub fn new(model: OcpModel<F, L, T, H>, config: OcpConfig) -> Result<Self, OcpError> {
+        let dims = model.dynamics.dims();
+        let (nx, nu, nd) = (dims.nx, dims.nu, dims.nd);
+        let nh = model.constraints.count();
+        config.validate(nx, nu, nh)?;
+        let n = config.horizon;
+        let layout = Layout::new(nx, nu, nd, nh, n, config.scheme == Scheme::Robust);
+        let blocks: Vec<Vec<usize>> = layout
+            .variables
+            .iter()
+            .map(|v| {
+                let mut b: Vec<usize> = (v.x..v.x + nx).collect();
+                if v.has_u {
+                    b.extend(v.u..v.u + nu);
+                }
+                if v.has_sigma {
+                    b.extend(v.sigma..v.sigma + layout.ns);
+                }
+                b
+            })
+            .collect();
+        let discounts = (0..=n).map(|k| config.discount.powi(k as i32)).collect();
+        let theta = vec![0.0; layout.theta.len()];
+        let gains = match &config.feedback {
+            FeedbackGain::Constant(k) => k.repeat(n),
+            _ => vec![0.0; n * nu * nx],
+        };
+        let core = Core {
+            model,
+            config,
+            state: vec![0.0; nx],
+            action: None,
+            x_ref: vec![0.0; (n + 1) * nx],
+            u_ref: vec![0.0; n * nu],
+            gains,
+            cost_hessians: vec![0.0; n * nx * nx],
+            theta,
+            blocks,
+            discounts,
+            layout,
+        };
+        let max_block = core.blocks.iter().map(Vec::len).max().unwrap_or(0);
+        let max_rows = nh + nx + core.layout.ns;
+        let po = param_offsets(nx, nd);
+        let zp = max_block + po.len;
+        let scratch = Scratch {
+            jac: vec![0.0; max_rows * zp],
+            hess: vec![0.0; zp * zp],
+            grad: vec![0.0; zp],
+            rows: vec![0.0; max_rows],
+        };
+        let mut ocp = Self {
+            core,
+            scratch,
+            jac_rows: Vec::new(),
+            jac_cols: Vec::new(),
+            hess_rows: Vec::new(),
+            hess_cols: Vec::new(),
+        };
+        ocp.build_structures();
+        Ok(ocp)
+    }
+
+    fn build_structures(&mut self) {
+        let c = &self.core;
+        let l = &c.layout;
+        let (nx, nu, nh, ns) = (l.nx, l.nu, l.nh, l.ns);
+        let n = l.horizon;
+        let (mut jr, mut jc, mut hr, mut hc) = (vec![], vec![], vec![], vec![]);
+        for k in 0..=n {
+            let v = &l.variables[k];
+            let r = &l.rows[k];
+            let block = &c.blocks[k];
+            if k == 0 {
+                for i in 0..nx {
+                    jr.push(r.initial + i);
+                    jc.push(v.x + i);
+                }
+            }
+            for j in 0..nh {
+                for &col in block {
+                    jr.push(r.obstacles + j);
+                    jc.push(col);
+                }
+                jr.push(r.obstacles + j);
+                jc.push(v.zeta + j);
+            }
+            if k < n {
+                let next = &l.variables[k + 1];
+                for i in 0..nx {
+                    jr.push(r.dynamics + i);
+                    jc.push(next.x + i);
+                    for &col in &block[..nx + nu] {
+                        jr.push(r.dynamics + i);
+                        jc.push(col);
+                    }
+                }
+                for i in 0..ns {
+                    jr.push(r.covariance + i);
+                    jc.push(next.sigma + i);
+                    for &col in block {
+                        jr.push(r.covariance + i);
+                        jc.push(col);
+                    }
+                }
+            }
+            for a in 0..block.len() {
+                for b in 0..=a {
+                    hr.push(block[a]);
+                    hc.push(block[b]);
+                }
+            }
+        }
+        self.jac_rows = jr;
+        self.jac_cols = jc;
+        self.hess_rows = hr;
+        self.hess_cols = hc;
+    }
+
+    /// The layout of variables, rows and parameters.
+    pub fn layout(&self) -> &Layout {
+        &self.core.layout
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &OcpConfig {
+        &self.core.config
+    }
+
+    /// The model.
+    pub fn model(&self) -> &OcpModel<F, L, T, H> {
+        &self.core.model
+    }
+
+    /// The feedback gains `K_0..K_{N-1}` (each `nu x nx` row-major) of the current call.
+    pub fn gains(&self) -> &[f64] {
+        &self.core.gains
+    }
+
+    /// The current `theta`.
+    pub fn theta(&self) -> &[f64] {
+        &self.core.theta
+    }
+
+    /// The current state `s`.
+    pub fn state(&self) -> &[f64] {
+        &self.core.state
+    }
+
+    /// Sets the state `s` and the reference window: `x_ref` holds `N + 1` states,
+    /// `u_ref` `N` inputs (row by row). Recomputes the LQR gains and the cost Hessians.
+    ///
+    /// # Errors
+    /// [`OcpError::DimensionMismatch`] or [`OcpError::InvalidData`] (non-finite values, or
+    /// a Riccati recursion that lost definiteness).
+    pub fn set_problem(
+        &mut self,
+        state: &[f64],
+        x_ref: &[f64],
+        u_ref: &[f64],
+    ) -> Result<(), OcpError> {
+        let l = &self.core.layout;
+        let (nx, nu, n) = (l.nx, l.nu, l.horizon);
+        check_len("state", state, nx)?;
+        check_len("x_ref", x_ref, (n + 1) * nx)?;
+        check_len("u_ref", u_ref, n * nu)?;
+        for (what, v) in [("state", state), ("x_ref", x_ref), ("u_ref", u_ref)] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(OcpError::InvalidData {
+                    what,
+                    reason: "must be finite".into(),
+                });
+            }
+        }
+        let c = &mut self.core;
+        c.state.copy_from_slice(state);
+        c.x_ref.copy_from_slice(x_ref);
+        c.u_ref.copy_from_slice(u_ref);
+        if let FeedbackGain::Lqr {
+            state_weights,
+            input_weights,
+            terminal_weights,
+        } = &c.config.feedback
+        {
+            if !lqr_gains(
+                &c.model.dynamics,
+                n,
+                x_ref,
+                u_ref,
+                state_weights,
+                input_weights,
+                terminal_weights,
+                &mut c.gains,
+            ) {
+                return Err(OcpError::InvalidData {
+                    what: "x_ref",
+                    reason: "the LQR recursion lost positive definiteness".into(),
+                });
+            }
+        }
+        let nz = nx + nu;
+        let (mut g, mut h) = (vec![0.0; nz], vec![0.0; nz * nz]);
+        for k in 0..n {
+            let z: Vec<f64> = x_ref[k * nx..(k + 1) * nx]
+                .iter()
+                .chain(&u_ref[k * nu..(k + 1) * nu])
+                .copied()
+                .collect();
+            let f = StageCostFn {
+                cost: &c.model.stage_cost,
+                x_ref: &x_ref[k * nx..(k + 1) * nx],
+                u_ref: &u_ref[k * nu..(k + 1) * nu],
+            };
+            hessian(&f, z.as_slice(), &mut g, &mut h);
+            for i in 0..nx {
+                for j in 0..nx {
+                    c.cost_hessians[k * nx * nx + i * nx + j] = h[i * nz + j];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Fixes `u_0 = a` (the NLP of `Q(s, a)`), or frees it (`V(s)`) with `None`.
+    ///
+    /// # Errors
+    /// A wrong length, a non-finite entry or an action outside the input bounds.
+    pub fn set_action(&mut self, action: Option<&[f64]>) -> Result<(), OcpError> {
+        let nu = self.core.layout.nu;
+        if let Some(a) = action {
+            check_len("action", a, nu)?;
+            let cfg = &self.core.config;
+            for i in 0..nu {
+                if !(a[i].is_finite() && a[i] >= cfg.input_lower[i] && a[i] <= cfg.input_upper[i]) {
+                    return Err(OcpError::InvalidData {
+                        what: "action",
+                        reason: format!(
+                            "entry {i} = {} lies outside the input bounds [{}, {}]",
+                            a[i], cfg.input_lower[i], cfg.input_upper[i]
+                        ),
+                    });
+                }
+            }
+        }
+        self.core.action = action.map(<[f64]>::to_vec);
+        Ok(())
+    }
+
+    /// The fixed action of `Q(s, a)`, if any.
+    pub fn action(&self) -> Option<&[f64]> {
+        self.core.action.as_deref()
+    }
+
+    /// Sets `theta` (canonical order).
+    ///
+    /// # Errors
+    /// A wrong length, a non-finite entry or a negative `sigma_k`.
+    pub fn set_theta(&mut self, theta: &[f64]) -> Result<(), OcpError> {
+        let tl = self.core.layout.theta;
+        check_len("theta", theta, tl.len())?;
+        if let Some(i) = theta.iter().position(|v| !v.is_finite()) {
+            return Err(OcpError::InvalidData {
+                what: "theta",
+                reason: format!("entry {i} ({}) is not finite", tl.name(i)),
+            });
+        }
+        for k in 1..=tl.horizon {
+            if theta[tl.sigma(k)] < 0.0 {
+                return Err(OcpError::InvalidData {
+                    what: "theta",
+                    reason: format!("sigma_{k} = {} is negative", theta[tl.sigma(k)]),
+                });
+            }
+        }
+        self.core.theta.copy_from_slice(theta);
+        Ok(())
+    }
+
+    /// The first input `u_0` of a primal vector.
+    pub fn first_input<'a>(&self, x: &'a [f64]) -> &'a [f64] {
+        self.core.layout.input(x, 0)
+    }
+
+    /// A warm start from the previous call's solution shifted by one stage (stage `k`
+    /// takes stage `k + 1`'s values, the last stage is repeated, multipliers are divided
+    /// by `gamma` since every stage moves one power of the discount forward).
+    pub fn shifted_warm_start(&self, previous: &Solution, out: &mut WarmStart) {
+        let l = &self.core.layout;
+        let n = l.horizon;
+        let inv_gamma = 1.0 / self.core.config.discount;
+        out.x.resize(l.n, 0.0);
+        out.z_l.resize(l.n, 0.0);
+        out.z_u.resize(l.n, 0.0);
+        out.lambda.resize(l.m, 0.0);
+        for k in 0..=n {
+            let src = (k + 1).min(n);
+            let (dv, sv) = (&l.variables[k], &l.variables[src]);
+            let mut copy = |d: usize, s: usize, len: usize, scale: f64| {
+                for i in 0..len {
+                    out.x[d + i] = previous.x[s + i];
+                    out.z_l[d + i] = previous.z_l[s + i] * scale;
+                    out.z_u[d + i] = previous.z_u[s + i] * scale;
+                }
+            };
+            copy(dv.x, sv.x, l.nx, inv_gamma);
+            if dv.has_u {
+                let su = if l.variables[src].has_u {
+                    sv.u
+                } else {
+                    l.variables[n - 1].u
+                };
+                copy(dv.u, su, l.nu, inv_gamma);
+            }
+            if dv.has_sigma && sv.has_sigma {
+                copy(dv.sigma, sv.sigma, l.ns, inv_gamma);
+            }
+            copy(dv.zeta, sv.zeta, l.nh, inv_gamma);
+            let (dr, sr) = (&l.rows[k], &l.rows[src]);
+            for j in 0..l.nh {
+                out.lambda[dr.obstacles + j] = previous.lambda[sr.obstacles + j] * inv_gamma;
+            }
+            if k < n {
+                let s = if src < n { sr } else { &l.rows[n - 1] };
+                for i in 0..l.nx + l.ns {
+                    out.lambda[dr.dynamics + i] = previous.lambda[s.dynamics + i] * inv_gamma;
+                }
+            }
+        }
+        // x_0 = s: its multiplier is the old costate of x_1, i.e. the old dynamics rows 0.
+        let r0 = &l.rows[0];
+        for i in 0..l.nx {
+            out.lambda[r0.initial + i] = previous.lambda[r0.dynamics + i] * inv_gamma;
+        }
+        // The fixed first input of Q(s, a) keeps the action.
+        if let Some(a) = &self.core.action {
+            let u0 = l.variables[0].u;
+            out.x[u0..u0 + l.nu].copy_from_slice(a);
+        }
+    }
+
+    /// Derivatives of stage `k`'s Lagrangian piece and rows in `(z_k, p_k)` at the primal
+    /// point `x` with multipliers `lambda` and objective factor 1 (for sensitivities).
+    pub fn stage_parameter_derivatives(
+        &self,
+        k: usize,
+        x: &[f64],
+        lambda: &[f64],
+    ) -> StageParameterDerivatives {
+        let c = &self.core;
+        let l = &c.layout;
+        let (nx, nd) = (l.nx, l.nd);
+        let po = param_offsets(nx, nd);
+        let mut p = Buf::new();
+        c.stage_params(k, &mut p);
+        let block = c.blocks[k].clone();
+        let nz = block.len();
+        let mut zp: Vec<f64> = block.iter().map(|&i| x[i]).collect();
+        zp.extend_from_slice(&p);
+        let tl = &l.theta;
+        let mut theta_index = vec![None; po.len];
+        let n = l.horizon;
+        if k < n {
+            for i in 0..nd {
+                theta_index[po.dbar + i] = Some(tl.dbar(k) + i);
+            }
+        }
+        if l.robust() {
+            if k < n {
+                for i in 0..packed_len(nd) {
+                    theta_index[po.lambda + i] = Some(tl.lambda() + i);
+                }
+            }
+            if k >= 1 {
+                theta_index[po.sigma] = Some(tl.sigma(k));
+                if k < n {
+                    for i in 0..nx * nx {
+                        theta_index[po.m + i] = Some(tl.m() + i);
+                    }
+                }
+            }
+        }
+        let rows_len = c.rows_len(k);
+        let rows_offset = l.rows[k].obstacles;
+        let weights = &lambda[rows_offset..rows_offset + rows_len];
+        let f = StageEval {
+            core: c,
+            k,
+            params: &p,
+            with_params: true,
+            kind: Kind::Lagrangian {
+                obj_factor: 1.0,
+                weights,
+            },
+        };
+        let dim = nz + po.len;
+        let (mut g, mut h) = (vec![0.0; dim], vec![0.0; dim * dim]);
+        hessian(&f, zp.as_slice(), &mut g, &mut h);
+        let rows_f = StageEval {
+            kind: Kind::Rows,
+            ..f
+        };
+        let (mut v, mut jac) = (vec![0.0; rows_len], vec![0.0; rows_len * dim]);
+        jacobian(&rows_f, zp.as_slice(), &mut v, &mut jac);
+        StageParameterDerivatives {
+            block,
+            theta_index,
+            gradient: g,
+            hessian: h,
+            rows_jacobian: jac,
+            rows_offset,
+        }
+    }
+
+    /// Objective gradient with respect to `theta` at `x` (the slack and tracking terms do
+    /// not depend on `theta`; `M` enters through `phi`).
+    fn check_x(&self, x: &[f64]) -> EvalResult<()> {
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(EvalError)
+        }
+    }
+}
+
+fn check_len(what: &'static str, v: &[f64], expected: usize) -> Result<(), OcpError> {
+    if v.len() == expected {
+        Ok(())
+    } else {
+        Err(OcpError::DimensionMismatch {
+            what,
+            expected,
+            got: v.len(),
+        })
+    }
+}
+
+fn finite_or_err(values: &[f64]) -> EvalResult<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(EvalError)
+    }
+}
+
+impl<F, L, T, H> Nlp for RobustOcp<F, L, T, H>
+where
+    F: Dynamics,
+    L: StageCost,
+    T: TerminalCost,
+    H: InequalityConstraints,
+{
+    fn num_variables(&self) -> usize {
+        self.core.layout.n
+    }
+
+    fn num_constraints(&self) -> usize {
+        self.core.layout.m
+    }
+
+    fn bounds(&self, x_l: &mut [f64], x_u: &mut [f64], g_l: &mut [f64], g_u: &mut [f64]) {
+        let c = &self.core;
+        let l = &c.layout;
+        x_l.fill(f64::NEG_INFINITY);
+        x_u.fill(f64::INFINITY);
+        for (k, v) in l.variables.iter().enumerate() {
+            if v.has_u {
+                for i in 0..l.nu {
+                    let (lo, hi) = match (&c.action, k) {
+                        (Some(a), 0) => (a[i], a[i]),
+                        _ => (c.config.input_lower[i], c.config.input_upper[i]),
+                    };
+                    x_l[v.u + i] = lo;
+                    x_u[v.u + i] = hi;
+                }
+            }
+            for j in 0..l.nh {
+                x_l[v.zeta + j] = 0.0;
+            }
+        }
+        g_l.fill(0.0);
+        g_u.fill(0.0);
+        for r in &l.rows {
+            for j in 0..l.nh {
+                g_l[r.obstacles + j] = f64::NEG_INFINITY;
+            }
+        }
+    }
+
+    fn initial_point(&self, x: &mut [f64]) {
+        let c = &self.core;
+        let l = &c.layout;
+        let (nx, nu, nd) = (l.nx, l.nu, l.nd);
+        x.fill(0.0);
+        for (k, v) in l.variables.iter().enumerate() {
+            x[v.x..v.x + nx].copy_from_slice(&c.x_ref[k * nx..(k + 1) * nx]);
+            if v.has_u {
+                for i in 0..nu {
+                    let u = match (&c.action, k) {
+                        (Some(a), 0) => a[i],
+                        _ => c.u_ref[k * nu + i]
+                            .clamp(c.config.input_lower[i], c.config.input_upper[i]),
+                    };
+                    x[v.u + i] = u;
+                }
+            }
+        }
+        x[..nx].copy_from_slice(&c.state);
+        if l.robust() {
+            // Sigma along the guess: Sigma_{k+1} = A Sigma A' + B Lambda B'.
+            let po = param_offsets(nx, nd);
+            let mut p = Buf::new();
+            let mut sigma: Vec<f64> = vec![0.0; l.ns];
+            let mut next = vec![0.0; l.ns];
+            for k in 0..l.horizon {
+                c.stage_params(k, &mut p);
+                let v = &l.variables[k];
+                let gain = &c.gains[k * nu * nx..(k + 1) * nu * nx];
+                propagate_covariance(
+                    &c.model.dynamics,
+                    &x[v.x..v.x + nx],
+                    &x[v.u..v.u + nu],
+                    &p[po.dbar..po.dbar + nd],
+                    gain,
+                    &sigma,
+                    &p[po.lambda..po.lambda + packed_len(nd)],
+                    &mut next,
+                );
+                let s1 = l.variables[k + 1].sigma;
+                x[s1..s1 + l.ns].copy_from_slice(&next);
+                sigma.copy_from_slice(&next);
+            }
+        }
+    }
+
+    fn jacobian_nnz(&self) -> usize {
+        self.jac_rows.len()
+    }
+
+    fn jacobian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
+        rows.copy_from_slice(&self.jac_rows);
+        cols.copy_from_slice(&self.jac_cols);
+    }
+
+    fn hessian_nnz(&self) -> usize {
+        self.hess_rows.len()
+    }
+
+    fn hessian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
+        rows.copy_from_slice(&self.hess_rows);
+        cols.copy_from_slice(&self.hess_cols);
+    }
+
+    fn objective(&mut self, x: &[f64]) -> EvalResult<f64> {
+        self.check_x(x)?;
+        let c = &self.core;
+        let l = &c.layout;
+        let mut p = Buf::new();
+        let mut total = 0.0;
+        for k in 0..=l.horizon {
+            c.stage_params(k, &mut p);
+            let z: Buf<f64> = c.blocks[k].iter().map(|&i| x[i]).collect();
+            total += c.stage_objective(k, &z, &p);
+            let w = if k < l.horizon {
+                &c.config.slack_weights
+            } else {
+                &c.config.terminal_slack_weights
+            };
+            let zeta = l.variables[k].zeta;
+            for j in 0..l.nh {
+                total += c.discounts[k] * w[j] * x[zeta + j];
+            }
+        }
+        if total.is_finite() {
+            Ok(total)
+        } else {
+            Err(EvalError)
+        }
+    }
+
+    fn gradient(&mut self, x: &[f64], grad: &mut [f64]) -> EvalResult<()> {
+        self.check_x(x)?;
+        let c = &self.core;
+        let l = &c.layout;
+        let mut p = Buf::new();
+        grad.fill(0.0);
+        for k in 0..=l.horizon {
+            c.stage_params(k, &mut p);
+            let block = &c.blocks[k];
+            let z: Buf<f64> = block.iter().map(|&i| x[i]).collect();
+            let f = StageEval {
+                core: c,
+                k,
+                params: &p,
+                with_params: false,
+                kind: Kind::Objective,
+            };
+            let g = &mut self.scratch.grad[..block.len()];
+            gradient(&f, &z, g);
+            for (a, &col) in block.iter().enumerate() {
+                grad[col] += g[a];
+            }
+            let w = if k < l.horizon {
+                &c.config.slack_weights
+            } else {
+                &c.config.terminal_slack_weights
+            };
+            let zeta = l.variables[k].zeta;
+            for j in 0..l.nh {
+                grad[zeta + j] = c.discounts[k] * w[j];
+            }
+        }
+        finite_or_err(grad)
+    }
+
+    fn constraints(&mut self, x: &[f64], g: &mut [f64]) -> EvalResult<()> {
+        self.check_x(x)?;
+        let c = &self.core;
+        let l = &c.layout;
+        let n = l.horizon;
+        let mut p = Buf::new();
+        for k in 0..=n {
+            c.stage_params(k, &mut p);
+            let z: Buf<f64> = c.blocks[k].iter().map(|&i| x[i]).collect();
+            let v = &l.variables[k];
+            let r = &l.rows[k];
+            let m = c.rows_len(k);
+            let rows = &mut self.scratch.rows[..m];
+            c.stage_rows(k, &z, &p, rows);
+            if k == 0 {
+                for i in 0..l.nx {
+                    g[r.initial + i] = x[v.x + i] - c.state[i];
+                }
+            }
+            for j in 0..l.nh {
+                g[r.obstacles + j] = rows[j] - x[v.zeta + j];
+            }
+            if k < n {
+                let next = &l.variables[k + 1];
+                for i in 0..l.nx {
+                    g[r.dynamics + i] = x[next.x + i] + rows[l.nh + i];
+                }
+                for i in 0..l.ns {
+                    g[r.covariance + i] = x[next.sigma + i] + rows[l.nh + l.nx + i];
+                }
+            }
+        }
+        finite_or_err(g)
+    }
+
+    fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) -> EvalResult<()> {
+        self.check_x(x)?;
+        let c = &self.core;
+        let l = &c.layout;
+        let (nx, nu, nh, ns) = (l.nx, l.nu, l.nh, l.ns);
+        let n = l.horizon;
+        let mut p = Buf::new();
+        let mut pos = 0;
+        for k in 0..=n {
+            c.stage_params(k, &mut p);
+            let block = &c.blocks[k];
+            let nz = block.len();
+            let z: Buf<f64> = block.iter().map(|&i| x[i]).collect();
+            let m = c.rows_len(k);
+            let f = StageEval {
+                core: c,
+                k,
+                params: &p,
+                with_params: false,
+                kind: Kind::Rows,
+            };
+            let (rows, jac) = (&mut self.scratch.rows[..m], &mut self.scratch.jac[..m * nz]);
+            jacobian(&f, &z, rows, jac);
+            if k == 0 {
+                values[pos..pos + nx].fill(1.0);
+                pos += nx;
+            }
+            for j in 0..nh {
+                values[pos..pos + nz].copy_from_slice(&jac[j * nz..(j + 1) * nz]);
+                pos += nz;
+                values[pos] = -1.0;
+                pos += 1;
+            }
+            if k < n {
+                for i in 0..nx {
+                    values[pos] = 1.0;
+                    pos += 1;
+                    let row = (nh + i) * nz;
+                    values[pos..pos + nx + nu].copy_from_slice(&jac[row..row + nx + nu]);
+                    pos += nx + nu;
+                }
+                for i in 0..ns {
+                    values[pos] = 1.0;
+                    pos += 1;
+                    let row = (nh + nx + i) * nz;
+                    values[pos..pos + nz].copy_from_slice(&jac[row..row + nz]);
+                    pos += nz;
+                }
+            }
+        }
+        debug_assert_eq!(pos, values.len());
+        finite_or_err(values)
+    }
+
+    fn hessian_values(
+        &mut self,
+        x: &[f64],
+        obj_factor: f64,
+        lambda: &[f64],
+        values: &mut [f64],
+    ) -> EvalResult<()> {
+        self.check_x(x)?;
+        let c = &self.core;
+        let l = &c.layout;
+        let mut p = Buf::new();
+        let mut pos = 0;
+        for k in 0..=l.horizon {
+            c.stage_params(k, &mut p);
+            let block = &c.blocks[k];
+            let nz = block.len();
+            let z: Buf<f64> = block.iter().map(|&i| x[i]).collect();
+            let m = c.rows_len(k);
+            let off = l.rows[k].obstacles;
+            let f = StageEval {
+                core: c,
+                k,
+                params: &p,
+                with_params: false,
+                kind: Kind::Lagrangian {
+                    obj_factor,
+                    weights: &lambda[off..off + m],
+                },
+            };
+            let (g, h) = (
+                &mut self.scratch.grad[..nz],
+                &mut self.scratch.hess[..nz * nz],
+            );
+            hessian(&f, &z, g, h);
+            for a in 0..nz {
+                for b in 0..=a {
+                    values[pos] = h[a * nz + b];
+                    pos += 1;
+                }
+            }
+        }
+        debug_assert_eq!(pos, values.len());
+        finite_or_err(values)
+    }
+}

@@ -1,0 +1,179 @@
+//! The OCP transcription's derivatives against finite differences, at random points with
+//! random multipliers, for the robust and the nominal schemes, `V` and `Q`, both margins.
+
+use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
+use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
+use rnmpc_model::unicycle::DisturbedUnicycle;
+use rnmpc_ocp::nlp::Nlp;
+use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpModel, RobustOcp, Scheme};
+use rnmpc_ocp::test_problems::check::{check_structure, derivative_errors};
+
+type RobotOcp =
+    RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles>;
+
+fn robot_ocp(horizon: usize, scheme: Scheme, margin: Margin) -> RobotOcp {
+    let model = OcpModel {
+        dynamics: DisturbedUnicycle::new(0.2),
+        stage_cost: QuadraticTracking {
+            state_weights: vec![10.0, 10.0, 1.0],
+            input_weights: vec![1.0, 1.0],
+        },
+        terminal_cost: QuadraticTerminal {
+            weights: vec![10.0, 10.0, 1.0],
+        },
+        constraints: EllipticObstacles {
+            obstacles: vec![
+                EllipticObstacle {
+                    center: [1.0, 0.3],
+                    radii: [0.25, 0.6],
+                },
+                EllipticObstacle {
+                    center: [-0.5, 1.2],
+                    radii: [0.5, 0.25],
+                },
+            ],
+        },
+    };
+    let config = OcpConfig {
+        horizon,
+        scheme,
+        margin,
+        sqrt_eps: 1e-8,
+        discount: 0.99,
+        slack_weights: vec![100.0, 100.0],
+        terminal_slack_weights: vec![100.0, 100.0],
+        input_lower: vec![0.0, -1.0],
+        input_upper: vec![1.0, 1.0],
+        feedback: FeedbackGain::Lqr {
+            state_weights: vec![10.0, 10.0, 1.0],
+            input_weights: vec![1.0, 1.0],
+            terminal_weights: vec![10.0, 10.0, 1.0],
+        },
+    };
+    let mut ocp = RobustOcp::new(model, config).unwrap();
+    // A circular reference of radius 1 at 0.5 m/s.
+    let (v, w) = (0.5, 0.5);
+    let x_ref: Vec<f64> = (0..=horizon)
+        .flat_map(|k| {
+            let t = 0.2 * k as f64;
+            [(w * t).sin(), 1.0 - (w * t).cos(), w * t]
+        })
+        .collect();
+    let u_ref: Vec<f64> = (0..horizon).flat_map(|_| [v, w]).collect();
+    ocp.set_problem(&[0.05, -0.05, 0.1], &x_ref, &u_ref)
+        .unwrap();
+    let tl = ocp.layout().theta;
+    let mut theta = vec![0.0; tl.len()];
+    // A perturbed theta: non-zero M, dbar, off-diagonal Lambda, uneven sigma.
+    for (i, t) in theta[..9].iter_mut().enumerate() {
+        *t = 0.1 * (i as f64 - 4.0);
+    }
+    for k in 0..horizon {
+        theta[tl.dbar(k)] = 0.01 * k as f64;
+        theta[tl.dbar(k) + 2] = -0.02;
+    }
+    theta[tl.lambda()..tl.lambda() + 6].copy_from_slice(&[0.04, 0.01, 0.0, 0.16, 0.05, 0.16]);
+    for k in 1..=horizon {
+        theta[tl.sigma(k)] = 1.0 + 0.2 * k as f64;
+    }
+    ocp.set_theta(&theta).unwrap();
+    ocp
+}
+
+/// A deterministic pseudo-random sequence in [-1, 1].
+fn noise(seed: u64, len: usize) -> Vec<f64> {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (0..len)
+        .map(|_| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        })
+        .collect()
+}
+
+fn check(mut ocp: RobotOcp, seed: u64) {
+    check_structure(&ocp).unwrap();
+    let (n, m) = (ocp.num_variables(), ocp.num_constraints());
+    let mut x = vec![0.0; n];
+    ocp.initial_point(&mut x);
+    let dx = noise(seed, n);
+    for (xi, d) in x.iter_mut().zip(&dx) {
+        *xi += 0.05 * d;
+    }
+    // Keep Sigma entries moderate so both branches of the guarded root are visited.
+    let lambda: Vec<f64> = noise(seed + 1, m).iter().map(|v| 3.0 * v).collect();
+    let errors = derivative_errors(&mut ocp, &x, 0.7, &lambda, 1e-6).unwrap();
+    assert!(errors.gradient < 1e-6, "gradient {errors:?}");
+    assert!(errors.jacobian < 1e-6, "jacobian {errors:?}");
+    assert!(errors.hessian < 1e-5, "hessian {errors:?}");
+}
+
+#[test]
+fn robust_scheme_derivatives_match_fd() {
+    for seed in 0..4 {
+        check(robot_ocp(6, Scheme::Robust, Margin::Paper), seed);
+    }
+}
+
+#[test]
+fn robust_radius_margin_and_q_scheme_derivatives_match_fd() {
+    let mut ocp = robot_ocp(5, Scheme::Robust, Margin::Radius);
+    ocp.set_action(Some(&[1.0, -0.3])).unwrap();
+    check(ocp, 11);
+}
+
+#[test]
+fn nominal_scheme_derivatives_match_fd() {
+    check(robot_ocp(7, Scheme::Nominal, Margin::Paper), 5);
+}
+
+#[test]
+fn initial_point_satisfies_the_equalities() {
+    let mut ocp = robot_ocp(8, Scheme::Robust, Margin::Paper);
+    let (n, m) = (ocp.num_variables(), ocp.num_constraints());
+    let mut x = vec![0.0; n];
+    ocp.initial_point(&mut x);
+    let mut g = vec![0.0; m];
+    ocp.constraints(&x, &mut g).unwrap();
+    let l = ocp.layout().clone();
+    // x_0 = s exactly, and the covariance rows hold along the guess.
+    for i in 0..3 {
+        assert!(g[l.rows[0].initial + i].abs() < 1e-15);
+    }
+    for k in 0..8 {
+        for i in 0..6 {
+            assert!(
+                g[l.rows[k].covariance + i].abs() < 1e-14,
+                "stage {k} row {i}"
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_data_is_rejected() {
+    let mut ocp = robot_ocp(4, Scheme::Robust, Margin::Paper);
+    assert!(ocp.set_action(Some(&[1.5, 0.0])).is_err());
+    assert!(ocp.set_action(Some(&[0.5])).is_err());
+    assert!(ocp.set_theta(&[0.0; 3]).is_err());
+    let mut theta = ocp.theta().to_vec();
+    let s1 = ocp.layout().theta.sigma(1);
+    theta[s1] = -1.0;
+    assert!(
+        ocp.set_theta(&theta)
+            .unwrap_err()
+            .to_string()
+            .contains("sigma_1")
+    );
+    theta[s1] = f64::NAN;
+    assert!(ocp.set_theta(&theta).is_err());
+    assert!(
+        ocp.set_problem(&[f64::NAN, 0.0, 0.0], &[0.0; 15], &[0.0; 8])
+            .is_err()
+    );
+    assert!(ocp.set_problem(&[0.0; 3], &[0.0; 14], &[0.0; 8]).is_err());
+}
