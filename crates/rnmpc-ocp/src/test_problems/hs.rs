@@ -1184,7 +1184,11 @@ hs_problem!(
         g[3] = x[0] + x[3] - 1.0;
         g[4] = x[1] + x[4] - 2.0;
         g[5] = x[2] + x[5] - 2.0;
-    }
+    },
+    // The feasible set is the segment x = (3t - 4, t, 7 - 4t, 5 - 3t, 2 - t, 4t - 5),
+    // t in [4/3, 5/3], on which f = t + 4 + exp((3t - 4)(5 - 3t)) has an interior maximum:
+    // both ends are local minima, f* = 19/3 at t = 4/3 and 20/3 at t = 5/3.
+    other_local = vec![20.0 / 3.0]
 );
 
 hs_problem!(
