@@ -257,8 +257,9 @@ impl KktMatrix {
     }
 
     /// Solves `K x = b` (x overwrites `sol`) with up to `max_steps` refinement steps,
-    /// stopping when the componentwise backward error
-    /// `max_i |b - K x|_i / (|b|_i + (|K| |x|)_i)` is at most `rel_tol` or stagnates.
+    /// stopping when the backward error is at most `rel_tol` or stagnates: componentwise,
+    /// `max_i |b - K x|_i / (|b|_i + (|K| |x|)_i)`, when `use_ref` is set (the final KKT
+    /// system), normwise `||b - K x|| / (||b|| + || |K| |x| ||)` otherwise.
     /// Returns that backward error (`inf` when the factor is unusable).
     pub fn solve_refined(
         &mut self,
@@ -293,6 +294,7 @@ impl KktMatrix {
                 );
             }
             rel = 0.0;
+            let (mut r_max, mut b_max, mut kx_max) = (0.0f64, 0.0f64, 0.0f64);
             for i in 0..resid.len() {
                 let r = rhs[i] - resid[i];
                 resid[i] = r;
@@ -300,6 +302,17 @@ impl KktMatrix {
                 let e = if d > 0.0 { r.abs() / d } else { r.abs() };
                 if e > rel || e.is_nan() {
                     rel = e;
+                }
+                r_max = r_max.max(r.abs());
+                b_max = b_max.max(rhs[i].abs());
+                kx_max = kx_max.max(denom[i]);
+            }
+            if !self.use_ref {
+                // normwise backward error for the iteration's Newton systems
+                let d = b_max + kx_max;
+                rel = if d > 0.0 { r_max / d } else { r_max };
+                if resid.iter().any(|v| v.is_nan()) {
+                    rel = f64::NAN;
                 }
             }
             if !rel.is_finite() {
