@@ -168,6 +168,53 @@ pub fn hessian<S: Scalar, F: ScalarFunction + ?Sized>(
     value
 }
 
+/// Like [`hessian`], but only the pairs `(i, j)`, `i <= j`, with `pairs(i, j)` true are
+/// evaluated (one pass each); the others are set to zero. Use it where a block of the
+/// Hessian is known to vanish (a function linear in some inputs). `grad[i]` is computed
+/// when `pairs(i, i)` holds and left at zero otherwise. Returns `phi(z)` (zero if no
+/// diagonal pair is evaluated).
+pub fn hessian_masked<S: Scalar, F: ScalarFunction + ?Sized>(
+    f: &F,
+    z: &[S],
+    grad: &mut [S],
+    hess: &mut [S],
+    pairs: impl Fn(usize, usize) -> bool,
+) -> S {
+    let n = f.input_dim();
+    debug_assert_eq!(z.len(), n);
+    let zero = S::cst(0.0);
+    let one = S::cst(1.0);
+    let mut zd: Buf<HyperDual<S>> = z
+        .iter()
+        .map(|&v| HyperDual::new(v, zero, zero, zero))
+        .collect();
+    let mut value = zero;
+    for i in 0..n {
+        for j in i..n {
+            if !pairs(i, j) {
+                hess[i * n + j] = zero;
+                hess[j * n + i] = zero;
+                if i == j {
+                    grad[i] = zero;
+                }
+                continue;
+            }
+            zd[i].eps1 = one;
+            zd[j].eps2 = one;
+            let out = f.eval(&zd);
+            zd[i].eps1 = zero;
+            zd[j].eps2 = zero;
+            hess[i * n + j] = out.eps1eps2;
+            hess[j * n + i] = out.eps1eps2;
+            if i == j {
+                grad[i] = out.eps1;
+                value = out.re;
+            }
+        }
+    }
+    value
+}
+
 /// The dynamics as a function of the stacked argument `z = (x, u, d)`.
 #[derive(Debug, Clone, Copy)]
 pub struct StackedDynamics<'a, F: ?Sized> {

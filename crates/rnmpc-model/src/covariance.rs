@@ -20,7 +20,7 @@
 
 use smallvec::SmallVec;
 
-use crate::ad::{VectorFunction, dynamics_jacobians};
+use crate::ad::VectorFunction;
 use crate::{Dims, Dynamics, Scalar};
 
 type Buf<T> = SmallVec<[T; 16]>;
@@ -60,7 +60,7 @@ pub fn pack_symmetric<S: Copy>(n: usize, full: &[S], packed: &mut [S]) {
 /// `gain` is `K`, row-major `nu x nx`; `sigma` is packed `nx x nx`, `lambda` packed
 /// `nd x nd`, and the result is written packed into `sigma_next`.
 #[allow(clippy::too_many_arguments)] // the model's arguments plus the three matrices
-pub fn propagate_covariance<S: Scalar, F: Dynamics + ?Sized>(
+pub fn propagate_covariance<S: Scalar, F: Dynamics>(
     model: &F,
     x: &[S],
     u: &[S],
@@ -76,7 +76,7 @@ pub fn propagate_covariance<S: Scalar, F: Dynamics + ?Sized>(
     let mut a: Buf<S> = SmallVec::from_elem(zero, nx * nx);
     let mut ju: Buf<S> = SmallVec::from_elem(zero, nx * nu);
     let mut b: Buf<S> = SmallVec::from_elem(zero, nx * nd);
-    dynamics_jacobians(model, x, u, d, &mut x_next, &mut a, &mut ju, &mut b);
+    model.jacobians(x, u, d, &mut x_next, &mut a, &mut ju, &mut b);
     // A = df/dx - df/du K
     for i in 0..nx {
         for j in 0..nx {
@@ -132,7 +132,7 @@ pub struct CovariancePropagation<'a, F: ?Sized> {
     pub gain: &'a [f64],
 }
 
-impl<F: Dynamics + ?Sized> VectorFunction for CovariancePropagation<'_, F> {
+impl<F: Dynamics> VectorFunction for CovariancePropagation<'_, F> {
     fn input_dim(&self) -> usize {
         let Dims { nx, nu, nd } = self.model.dims();
         nx + nu + nd + packed_len(nx) + packed_len(nd)

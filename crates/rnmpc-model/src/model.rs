@@ -39,6 +39,27 @@ pub trait Dynamics {
 
     /// Writes `f(x, u, d)` into `x_next`; slices have lengths `nx, nu, nd, nx`.
     fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]);
+
+    /// Writes `f(x, u, d)` and the row-major Jacobians `df/dx` (`nx x nx`), `df/du`
+    /// (`nx x nu`), `df/dd` (`nx x nd`), in the scalar `S` (so that they can themselves be
+    /// differentiated).
+    ///
+    /// The default differentiates [`Dynamics::next_state`] by forward-mode AD
+    /// (`nx + nu + nd` passes of `Dual<S>`); a model may override it with hand-written
+    /// derivatives, which must then be checked against the default.
+    #[allow(clippy::too_many_arguments)] // the model's arguments and the four outputs
+    fn jacobians<S: Scalar>(
+        &self,
+        x: &[S],
+        u: &[S],
+        d: &[S],
+        x_next: &mut [S],
+        jx: &mut [S],
+        ju: &mut [S],
+        jd: &mut [S],
+    ) {
+        crate::ad::dynamics_jacobians(self, x, u, d, x_next, jx, ju, jd);
+    }
 }
 
 /// Continuous-time dynamics `xdot = f_c(x, u, d)`.

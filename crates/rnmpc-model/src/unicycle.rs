@@ -16,6 +16,19 @@
 //!
 //! The real plant of the reproduction is the same map with `d = (d1, d2, d2)`: one
 //! heading disturbance `d2` enters both the turn rate and the heading directly.
+//!
+//! With the input held, the heading rate is constant, so one RK4 step has a closed form:
+//! with `v' = v (1 + d_a)`, `w' = omega + v d_b`, `t_i = psi + i Ts w' / 2`,
+//!
+//! ```text
+//!   C = cos t_0 + 4 cos t_1 + cos t_2,     S = sin t_0 + 4 sin t_1 + sin t_2,
+//!   f = (px + Ts/6 v' C,  py + Ts/6 v' S,  psi + Ts w' + Ts v d_c).
+//! ```
+//!
+//! [`DisturbedUnicycle`] evaluates that form and its hand-written Jacobians (checked
+//! against RK4 and against AD in the tests); with `dC/dpsi = -S`, `dS/dpsi = C`,
+//! `dC/dw' = -Ts (2 sin t_1 + sin t_2)`, `dS/dw' = Ts (2 cos t_1 + cos t_2)` and the chain
+//! rule through `v'` and `w'`.
 
 use crate::{ContinuousDynamics, Dims, Dynamics, Scalar, rk4_step};
 
@@ -64,6 +77,101 @@ impl Dynamics for DisturbedUnicycle {
     }
 
     fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]) {
+        let t = self.trig(x, u, d);
+        let h6 = self.sampling_time / 6.0;
+        x_next[0] = x[0] + t.v_eff * t.c * h6;
+        x_next[1] = x[1] + t.v_eff * t.s * h6;
+        x_next[2] = x[2] + (t.w_eff + u[0] * d[2]) * self.sampling_time;
+    }
+
+    fn jacobians<S: Scalar>(
+        &self,
+        x: &[S],
+        u: &[S],
+        d: &[S],
+        x_next: &mut [S],
+        jx: &mut [S],
+        ju: &mut [S],
+        jd: &mut [S],
+    ) {
+        let h = self.sampling_time;
+        let h6 = h / 6.0;
+        let t = self.trig(x, u, d);
+        let (v, one, zero) = (u[0], S::cst(1.0), S::cst(0.0));
+        x_next[0] = x[0] + t.v_eff * t.c * h6;
+        x_next[1] = x[1] + t.v_eff * t.s * h6;
+        x_next[2] = x[2] + (t.w_eff + v * d[2]) * h;
+        // d(C, S)/dw'
+        let dc_dw = -t.ps * h;
+        let ds_dw = t.pc * h;
+        // df/dx
+        let jx_vals = [
+            one,
+            zero,
+            -t.v_eff * t.s * h6,
+            zero,
+            one,
+            t.v_eff * t.c * h6,
+            zero,
+            zero,
+            one,
+        ];
+        jx[..9].copy_from_slice(&jx_vals);
+        // dv'/dv = 1 + d_a, dw'/dv = d_b, dw'/domega = 1.
+        let dva = one + d[0];
+        ju[0] = (t.c * dva + t.v_eff * dc_dw * d[1]) * h6;
+        ju[1] = t.v_eff * dc_dw * h6;
+        ju[2] = (t.s * dva + t.v_eff * ds_dw * d[1]) * h6;
+        ju[3] = t.v_eff * ds_dw * h6;
+        ju[4] = (d[1] + d[2]) * h;
+        ju[5] = S::cst(h);
+        // dv'/dd_a = v, dw'/dd_b = v.
+        jd[0] = t.c * v * h6;
+        jd[1] = t.v_eff * dc_dw * v * h6;
+        jd[2] = zero;
+        jd[3] = t.s * v * h6;
+        jd[4] = t.v_eff * ds_dw * v * h6;
+        jd[5] = zero;
+        jd[6] = zero;
+        jd[7] = v * h;
+        jd[8] = v * h;
+    }
+}
+
+/// The trigonometric sums of the closed-form RK4 step.
+struct Trig<S> {
+    v_eff: S,
+    w_eff: S,
+    c: S,
+    s: S,
+    /// `2 cos t_1 + cos t_2`.
+    pc: S,
+    /// `2 sin t_1 + sin t_2`.
+    ps: S,
+}
+
+impl DisturbedUnicycle {
+    fn trig<S: Scalar>(&self, x: &[S], u: &[S], d: &[S]) -> Trig<S> {
+        let v = u[0];
+        let v_eff = v + v * d[0];
+        let w_eff = u[1] + v * d[1];
+        let half = w_eff * (0.5 * self.sampling_time);
+        let (s0, c0) = x[2].sin_cos();
+        let (s1, c1) = (x[2] + half).sin_cos();
+        let (s2, c2) = (x[2] + half * 2.0).sin_cos();
+        Trig {
+            v_eff,
+            w_eff,
+            c: c0 + c1 * 4.0 + c2,
+            s: s0 + s1 * 4.0 + s2,
+            pc: c1 * 2.0 + c2,
+            ps: s1 * 2.0 + s2,
+        }
+    }
+
+    /// One RK4 step of the unicycle with the disturbed inputs, by the generic
+    /// [`rk4_step`] (the definition the closed form reproduces).
+    pub fn next_state_rk4<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]) {
         let v = u[0];
         let u_eff = [v + v * d[0], u[1] + v * d[1]];
         let no_d: [S; 0] = [];

@@ -2,9 +2,10 @@
 //! points (proptest), the nested third-order case of the covariance propagation included.
 
 use proptest::prelude::*;
+use rnmpc_model::Dynamics;
 use rnmpc_model::ad::{
     ConstraintsFn, ScalarFunction, StackedDynamics, StageCostFn, TerminalCostFn, VectorFunction,
-    WeightedSum, gradient, hessian, jacobian,
+    WeightedSum, dynamics_jacobians, gradient, hessian, jacobian,
 };
 use rnmpc_model::covariance::{CovariancePropagation, packed_len};
 use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
@@ -93,6 +94,21 @@ proptest! {
         let mut jac = vec![0.0; 24];
         jacobian(&f, z.as_slice(), &mut value, &mut jac);
         assert_close("df/dz", &jac, &fd_jacobian(&f, &z), 1e-7);
+    }
+
+    /// The unicycle's hand-written Jacobians against the AD default.
+    #[test]
+    fn hand_written_jacobians_match_ad(z in vector(8, -2.0, 2.0)) {
+        let m = model();
+        let (x, u, d) = (&z[..3], &z[3..5], &z[5..]);
+        let (mut xn, mut jx, mut ju, mut jd) = ([0.0; 3], [0.0; 9], [0.0; 6], [0.0; 9]);
+        m.jacobians(x, u, d, &mut xn, &mut jx, &mut ju, &mut jd);
+        let (mut xa, mut ax, mut au, mut ad_) = ([0.0; 3], [0.0; 9], [0.0; 6], [0.0; 9]);
+        dynamics_jacobians(&m, x, u, d, &mut xa, &mut ax, &mut au, &mut ad_);
+        assert_close("f", &xn, &xa, 1e-14);
+        assert_close("df/dx", &jx, &ax, 1e-13);
+        assert_close("df/du", &ju, &au, 1e-13);
+        assert_close("df/dd", &jd, &ad_, 1e-13);
     }
 
     #[test]

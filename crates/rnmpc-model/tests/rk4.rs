@@ -88,12 +88,39 @@ fn disturbed_model_at_zero_disturbance_is_the_rk4_step() {
     let (mut a, mut b) = ([0.0f64; 3], [0.0f64; 3]);
     m.next_state(&x, &u, &[0.0, 0.0, 0.0], &mut a);
     r.next_state(&x, &u, &[], &mut b);
-    assert_eq!(a, b);
+    close(a, b);
     // d_c enters the heading directly, scaled by Ts v; d_a the speed, d_b the turn rate.
     m.next_state(&x, &u, &[0.0, 0.0, 0.5], &mut a);
     assert!((a[2] - (b[2] + 0.2 * 0.7 * 0.5)).abs() < 1e-15);
-    assert_eq!((a[0], a[1]), (b[0], b[1]));
+    close([a[0], a[1], 0.0], [b[0], b[1], 0.0]);
     m.next_state(&x, &u, &[0.5, 0.0, 0.0], &mut a);
     r.next_state(&x, &[0.7 * 1.5, -0.4], &[], &mut b);
-    assert_eq!(a, b);
+    close(a, b);
+}
+
+fn close(a: [f64; 3], b: [f64; 3]) {
+    for i in 0..3 {
+        assert!((a[i] - b[i]).abs() < 1e-15, "{a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn the_closed_form_step_is_the_rk4_step() {
+    let m = DisturbedUnicycle::new(0.2);
+    let mut seed = 1u64;
+    let mut next = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 4.0 - 2.0
+    };
+    for _ in 0..200 {
+        let x = [next(), next(), next()];
+        let u = [next(), next()];
+        let d = [next(), next(), next()];
+        let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+        m.next_state(&x, &u, &d, &mut a);
+        m.next_state_rk4(&x, &u, &d, &mut b);
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() < 1e-14, "{a:?} vs {b:?}");
+        }
+    }
 }

@@ -13,7 +13,6 @@
 //! the OCP, computed once per MPC call, not functions of the decision variables.
 
 use rnmpc_model::Dynamics;
-use rnmpc_model::ad::dynamics_jacobians;
 
 /// Writes `K_0..K_{N-1}` (each row-major `nu x nx`) into `gains` (length `N nu nx`).
 ///
@@ -50,8 +49,7 @@ pub fn lqr_gains<F: Dynamics + ?Sized>(
         vec![0.0; nu * nx],
     );
     for k in (0..horizon).rev() {
-        dynamics_jacobians(
-            model,
+        model.jacobians(
             &x_ref[k * nx..(k + 1) * nx],
             &u_ref[k * nu..(k + 1) * nu],
             &d,

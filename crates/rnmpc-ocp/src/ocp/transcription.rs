@@ -32,7 +32,8 @@
 //! sensitivities ([`RobustOcp::stage_parameter_derivatives`]).
 
 use rnmpc_model::ad::{
-    ConstraintsFn, ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, jacobian,
+    ConstraintsFn, ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, hessian_masked,
+    jacobian,
 };
 use rnmpc_model::covariance::{packed_index, packed_len, propagate_covariance};
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
@@ -81,6 +82,7 @@ struct Core<F, L, T, H> {
 struct Scratch {
     jac: Vec<f64>,
     hess: Vec<f64>,
+    hess2: Vec<f64>,
     grad: Vec<f64>,
     rows: Vec<f64>,
 }
@@ -201,67 +203,83 @@ where
 
     /// Nonlinear parts of the stage's rows: `[h + margin (nh) | -f (nx) | -c (ns)]`.
     fn stage_rows<S: Scalar>(&self, k: usize, z: &[S], p: &[S], out: &mut [S]) {
-        let (nx, nu, nd, nh, ns) = self.dims();
+        let nh = self.layout.nh;
+        let (obstacles, model) = out.split_at_mut(nh);
+        self.obstacle_rows(k, z, p, obstacles);
+        self.model_rows(k, z, p, model);
+    }
+
+    /// `h(x_k, u_k) + m(sigma_k) r(b' Sigma_k b)` (no margin at `k = 0` or nominal).
+    fn obstacle_rows<S: Scalar>(&self, k: usize, z: &[S], p: &[S], out: &mut [S]) {
+        let (nx, nu, nd, nh, _) = self.dims();
         let n = self.layout.horizon;
         let po = param_offsets(nx, nd);
         let (mut ub, mut sb) = (Buf::new(), Buf::new());
         let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
-        let robust = self.layout.robust();
-        // Obstacles.
         self.model.constraints.eval(x, u, &mut out[..nh]);
-        if robust && k >= 1 {
-            let mut xu: Buf<S> = SmallVec::new();
-            xu.extend_from_slice(x);
-            xu.extend_from_slice(u);
-            let hf = ConstraintsFn {
-                constraints: &self.model.constraints,
-                nx,
-                nu,
-            };
-            let mut hv: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
-            let mut jac: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * (nx + nu));
-            jacobian(&hf, &xu, &mut hv, &mut jac);
-            let sig = p[po.sigma];
-            let margin = match self.config.margin {
-                Margin::Paper => (sig * 2.0).sqrt(),
-                Margin::Radius => sig,
-            };
-            for j in 0..nh {
-                let row = &jac[j * (nx + nu)..(j + 1) * (nx + nu)];
-                let mut b: Buf<S> = SmallVec::with_capacity(nx);
-                for i in 0..nx {
-                    let mut bi = row[i];
-                    if k < n {
-                        for c in 0..nu {
-                            bi -= row[nx + c] * self.gains[k * nu * nx + c * nx + i];
-                        }
-                    }
-                    b.push(bi);
-                }
-                let mut q = S::cst(0.0);
-                for a in 0..nx {
-                    for c in 0..nx {
-                        q += b[a] * sigma[packed_index(nx, a, c)] * b[c];
-                    }
-                }
-                out[j] += margin * guarded_sqrt(q, self.config.sqrt_eps);
-            }
+        if !(self.layout.robust() && k >= 1) {
+            return;
         }
-        if k < n {
-            let d = &p[po.dbar..po.dbar + nd];
-            let (dyn_out, rest) = out[nh..].split_at_mut(nx);
-            self.model.dynamics.next_state(x, u, d, dyn_out);
-            for v in dyn_out.iter_mut() {
-                *v = -*v;
-            }
-            if robust {
-                let lambda = &p[po.lambda..po.lambda + packed_len(nd)];
-                let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
-                let cov_out = &mut rest[..ns];
-                propagate_covariance(&self.model.dynamics, x, u, d, gain, sigma, lambda, cov_out);
-                for v in cov_out.iter_mut() {
-                    *v = -*v;
+        let mut xu: Buf<S> = SmallVec::new();
+        xu.extend_from_slice(x);
+        xu.extend_from_slice(u);
+        let hf = ConstraintsFn {
+            constraints: &self.model.constraints,
+            nx,
+            nu,
+        };
+        let mut hv: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
+        let mut jac: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * (nx + nu));
+        jacobian(&hf, &xu, &mut hv, &mut jac);
+        let sig = p[po.sigma];
+        let margin = match self.config.margin {
+            Margin::Paper => (sig * 2.0).sqrt(),
+            Margin::Radius => sig,
+        };
+        for j in 0..nh {
+            let row = &jac[j * (nx + nu)..(j + 1) * (nx + nu)];
+            let mut b: Buf<S> = SmallVec::with_capacity(nx);
+            for i in 0..nx {
+                let mut bi = row[i];
+                if k < n {
+                    for c in 0..nu {
+                        bi -= row[nx + c] * self.gains[k * nu * nx + c * nx + i];
+                    }
                 }
+                b.push(bi);
+            }
+            let mut q = S::cst(0.0);
+            for a in 0..nx {
+                for c in 0..nx {
+                    q += b[a] * sigma[packed_index(nx, a, c)] * b[c];
+                }
+            }
+            out[j] += margin * guarded_sqrt(q, self.config.sqrt_eps);
+        }
+    }
+
+    /// `[-f (nx) | -c (ns)]` for `k < N` (nothing at `k = N`).
+    fn model_rows<S: Scalar>(&self, k: usize, z: &[S], p: &[S], out: &mut [S]) {
+        let (nx, nu, nd, _, ns) = self.dims();
+        if k >= self.layout.horizon {
+            return;
+        }
+        let po = param_offsets(nx, nd);
+        let (mut ub, mut sb) = (Buf::new(), Buf::new());
+        let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
+        let d = &p[po.dbar..po.dbar + nd];
+        let (dyn_out, rest) = out.split_at_mut(nx);
+        self.model.dynamics.next_state(x, u, d, dyn_out);
+        for v in dyn_out.iter_mut() {
+            *v = -*v;
+        }
+        if self.layout.robust() {
+            let lambda = &p[po.lambda..po.lambda + packed_len(nd)];
+            let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
+            let cov_out = &mut rest[..ns];
+            propagate_covariance(&self.model.dynamics, x, u, d, gain, sigma, lambda, cov_out);
+            for v in cov_out.iter_mut() {
+                *v = -*v;
             }
         }
     }
@@ -303,7 +321,21 @@ where
 enum Kind<'a> {
     Rows,
     Objective,
-    Lagrangian { obj_factor: f64, weights: &'a [f64] },
+    /// `obj_factor * objective + weights' rows` (all rows).
+    Lagrangian {
+        obj_factor: f64,
+        weights: &'a [f64],
+    },
+    /// The part of the Lagrangian that is at most linear in `Sigma_k`: objective,
+    /// dynamics and covariance rows (`weights` over those rows).
+    LagrangianModel {
+        obj_factor: f64,
+        weights: &'a [f64],
+    },
+    /// The obstacle rows' part (`weights` over the obstacle rows).
+    LagrangianObstacles {
+        weights: &'a [f64],
+    },
 }
 
 /// One stage's functions, of `z_k` (parameters fixed) or of `(z_k, p_k)`.
@@ -382,6 +414,29 @@ where
                 let m = self.core.rows_len(self.k);
                 let mut rows: Buf<S> = SmallVec::from_elem(S::cst(0.0), m);
                 self.core.stage_rows(self.k, z, p, &mut rows);
+                for (r, w) in rows.iter().zip(weights) {
+                    acc += *r * *w;
+                }
+                acc
+            }
+            Kind::LagrangianModel {
+                obj_factor,
+                weights,
+            } => {
+                let mut acc = self.core.stage_objective(self.k, z, p) * obj_factor;
+                let m = self.core.rows_len(self.k) - self.core.layout.nh;
+                let mut rows: Buf<S> = SmallVec::from_elem(S::cst(0.0), m);
+                self.core.model_rows(self.k, z, p, &mut rows);
+                for (r, w) in rows.iter().zip(weights) {
+                    acc += *r * *w;
+                }
+                acc
+            }
+            Kind::LagrangianObstacles { weights } => {
+                let nh = self.core.layout.nh;
+                let mut rows: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
+                self.core.obstacle_rows(self.k, z, p, &mut rows);
+                let mut acc = S::cst(0.0);
                 for (r, w) in rows.iter().zip(weights) {
                     acc += *r * *w;
                 }
@@ -471,6 +526,7 @@ where
         let scratch = Scratch {
             jac: vec![0.0; max_rows * zp],
             hess: vec![0.0; zp * zp],
+            hess2: vec![0.0; zp * zp],
             grad: vec![0.0; zp],
             rows: vec![0.0; max_rows],
         };
@@ -1145,21 +1201,43 @@ where
             let z: Buf<f64> = block.iter().map(|&i| x[i]).collect();
             let m = c.rows_len(k);
             let off = l.rows[k].obstacles;
-            let f = StageEval {
+            let nh = l.nh;
+            // The objective, dynamics and covariance rows are at most linear in Sigma_k:
+            // skip the Sigma-Sigma pairs for them; the obstacle rows get every pair.
+            let sigma_start = if l.variables[k].has_u {
+                l.nx + l.nu
+            } else {
+                l.nx
+            };
+            let model = StageEval {
                 core: c,
                 k,
                 params: &p,
                 with_params: false,
-                kind: Kind::Lagrangian {
+                kind: Kind::LagrangianModel {
                     obj_factor,
-                    weights: &lambda[off..off + m],
+                    weights: &lambda[off + nh..off + m],
                 },
+            };
+            let obstacles = StageEval {
+                kind: Kind::LagrangianObstacles {
+                    weights: &lambda[off..off + nh],
+                },
+                ..model
             };
             let (g, h) = (
                 &mut self.scratch.grad[..nz],
                 &mut self.scratch.hess[..nz * nz],
             );
-            hessian(&f, &z, g, h);
+            hessian_masked(&model, &z, g, h, |i, _| i < sigma_start);
+            let h2 = &mut self.scratch.hess2[..nz * nz];
+            // The obstacle rows vanish from the Hessian when their weights are zero.
+            if lambda[off..off + nh].iter().any(|w| *w != 0.0) {
+                hessian(&obstacles, &z, g, h2);
+                for (a, b) in h.iter_mut().zip(h2.iter()) {
+                    *a += *b;
+                }
+            }
             for a in 0..nz {
                 for b in 0..=a {
                     values[pos] = h[a * nz + b];
