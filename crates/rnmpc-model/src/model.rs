@@ -90,4 +90,25 @@ pub trait InequalityConstraints {
 
     /// Writes `h(x, u)` into `h` (length [`InequalityConstraints::count`]).
     fn eval<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S]);
+
+    /// Writes `h(x, u)` and the row-major Jacobians `dh/dx` (`nh x nx`) and `dh/du`
+    /// (`nh x nu`) in the scalar `S`. The default uses forward-mode AD; a hand-written
+    /// override must be checked against it.
+    fn jacobians<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S], hx: &mut [S], hu: &mut [S]) {
+        let (nx, nu, nh) = (x.len(), u.len(), self.count());
+        let f = crate::ad::ConstraintsFn {
+            constraints: self,
+            nx,
+            nu,
+        };
+        let z: smallvec::SmallVec<[S; 16]> = x.iter().chain(u).copied().collect();
+        let mut jac: smallvec::SmallVec<[S; 48]> =
+            smallvec::SmallVec::from_elem(S::cst(0.0), nh * (nx + nu));
+        crate::ad::jacobian(&f, &z, h, &mut jac);
+        for j in 0..nh {
+            let row = &jac[j * (nx + nu)..(j + 1) * (nx + nu)];
+            hx[j * nx..(j + 1) * nx].copy_from_slice(&row[..nx]);
+            hu[j * nu..(j + 1) * nu].copy_from_slice(&row[nx..]);
+        }
+    }
 }

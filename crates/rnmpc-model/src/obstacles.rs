@@ -55,4 +55,17 @@ impl InequalityConstraints for EllipticObstacles {
             *hj = ob.h(x[0], x[1]);
         }
     }
+
+    fn jacobians<S: Scalar>(&self, x: &[S], _u: &[S], h: &mut [S], hx: &mut [S], hu: &mut [S]) {
+        let nx = x.len();
+        hx.fill(S::cst(0.0));
+        hu.fill(S::cst(0.0));
+        for (j, ob) in self.obstacles.iter().enumerate() {
+            let ex = (x[0] - ob.center[0]) / ob.radii[0];
+            let ey = (x[1] - ob.center[1]) / ob.radii[1];
+            h[j] = S::cst(1.0) - ex * ex - ey * ey;
+            hx[j * nx] = ex * (-2.0 / ob.radii[0]);
+            hx[j * nx + 1] = ey * (-2.0 / ob.radii[1]);
+        }
+    }
 }

@@ -2,7 +2,6 @@
 //! points (proptest), the nested third-order case of the covariance propagation included.
 
 use proptest::prelude::*;
-use rnmpc_model::Dynamics;
 use rnmpc_model::ad::{
     ConstraintsFn, ScalarFunction, StackedDynamics, StageCostFn, TerminalCostFn, VectorFunction,
     WeightedSum, dynamics_jacobians, gradient, hessian, jacobian,
@@ -11,6 +10,7 @@ use rnmpc_model::covariance::{CovariancePropagation, packed_len};
 use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
+use rnmpc_model::{Dynamics, InequalityConstraints};
 
 const FD_STEP: f64 = 1e-6;
 
@@ -159,6 +159,14 @@ proptest! {
         for (j, ob) in obs.obstacles.iter().enumerate() {
             let g = ob.gradient(z[0], z[1]);
             assert_close("closed-form grad h", &jac[j * 5..j * 5 + 3], &g, 1e-12);
+        }
+        // The hand-written Jacobians against AD.
+        let (mut hv, mut hx, mut hu) = (vec![0.0; 3], vec![0.0; 9], vec![0.0; 6]);
+        obs.jacobians(&z[..3], &z[3..], &mut hv, &mut hx, &mut hu);
+        assert_close("h", &hv, &value, 1e-15);
+        for j in 0..3 {
+            assert_close("dh/dx", &hx[j * 3..j * 3 + 3], &jac[j * 5..j * 5 + 3], 1e-14);
+            assert_close("dh/du", &hu[j * 2..j * 2 + 2], &jac[j * 5 + 3..j * 5 + 5], 1e-14);
         }
         let phi = WeightedSum { function: &h, weights: &w };
         let (mut g, mut hh) = (vec![0.0; 5], vec![0.0; 25]);

@@ -32,8 +32,7 @@
 //! sensitivities ([`RobustOcp::stage_parameter_derivatives`]).
 
 use rnmpc_model::ad::{
-    ConstraintsFn, ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, hessian_masked,
-    jacobian,
+    ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, hessian_masked, jacobian,
 };
 use rnmpc_model::covariance::{packed_index, packed_len, propagate_covariance};
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
@@ -75,6 +74,36 @@ struct Core<F, L, T, H> {
     /// Column indices of each stage's block `z_k`.
     blocks: Vec<Vec<usize>>,
     discounts: Vec<f64>,
+    /// Structural sparsity of each stage's derivatives (see [`StagePattern`]).
+    patterns: Vec<StagePattern>,
+}
+
+/// The structural non-zeros of one stage's derivatives, in block coordinates
+/// (positions within `z_k`), found by probing (see `RobustOcp::probe_sparsity`).
+#[derive(Debug, Clone, Default)]
+struct StagePattern {
+    /// For each nonlinear row of the stage, the block positions it depends on.
+    row_cols: Vec<Vec<usize>>,
+    /// `nz x nz` mask of the Hessian of the model part (objective, dynamics, covariance).
+    model_mask: Vec<bool>,
+    /// `nz x nz` mask of the Hessian of the obstacle rows.
+    obstacle_mask: Vec<bool>,
+    /// Lower-triangle pairs `(a, b)`, `a >= b`, of the union of both masks.
+    hess_pairs: Vec<(usize, usize)>,
+}
+
+/// SplitMix64, for the sparsity probe's random points.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
 }
 
 /// Evaluation scratch (allocated once).
@@ -220,30 +249,24 @@ where
         if !(self.layout.robust() && k >= 1) {
             return;
         }
-        let mut xu: Buf<S> = SmallVec::new();
-        xu.extend_from_slice(x);
-        xu.extend_from_slice(u);
-        let hf = ConstraintsFn {
-            constraints: &self.model.constraints,
-            nx,
-            nu,
-        };
         let mut hv: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
-        let mut jac: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * (nx + nu));
-        jacobian(&hf, &xu, &mut hv, &mut jac);
+        let mut hx: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nx);
+        let mut hu: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nu);
+        self.model
+            .constraints
+            .jacobians(x, u, &mut hv, &mut hx, &mut hu);
         let sig = p[po.sigma];
         let margin = match self.config.margin {
             Margin::Paper => (sig * 2.0).sqrt(),
             Margin::Radius => sig,
         };
         for j in 0..nh {
-            let row = &jac[j * (nx + nu)..(j + 1) * (nx + nu)];
             let mut b: Buf<S> = SmallVec::with_capacity(nx);
             for i in 0..nx {
-                let mut bi = row[i];
+                let mut bi = hx[j * nx + i];
                 if k < n {
                     for c in 0..nu {
-                        bi -= row[nx + c] * self.gains[k * nu * nx + c * nx + i];
+                        bi -= hu[j * nu + c] * self.gains[k * nu * nx + c * nx + i];
                     }
                 }
                 b.push(bi);
@@ -518,6 +541,7 @@ where
             blocks,
             discounts,
             layout,
+            patterns: Vec::new(),
         };
         let max_block = core.blocks.iter().map(Vec::len).max().unwrap_or(0);
         let max_rows = nh + nx + core.layout.ns;
@@ -538,20 +562,128 @@ where
             hess_rows: Vec::new(),
             hess_cols: Vec::new(),
         };
+        ocp.probe_sparsity();
         ocp.build_structures();
         Ok(ocp)
+    }
+
+    /// Finds the structural non-zeros of every stage's row Jacobian and Lagrangian Hessian
+    /// blocks by evaluating them (AD, exact) at three random points with random data,
+    /// multipliers and parameters: an entry that is exactly zero at all three is
+    /// structurally zero (an accidental exact zero at three random points has probability
+    /// zero). The patterns cut the KKT matrix and the number of Hessian passes.
+    fn probe_sparsity(&mut self) {
+        let mut rng = SplitMix(0x5eed_0123_4567_89ab);
+        let c = &mut self.core;
+        let saved = (
+            c.state.clone(),
+            c.x_ref.clone(),
+            c.u_ref.clone(),
+            c.gains.clone(),
+            c.cost_hessians.clone(),
+            c.theta.clone(),
+        );
+        for v in c
+            .state
+            .iter_mut()
+            .chain(c.x_ref.iter_mut())
+            .chain(c.u_ref.iter_mut())
+            .chain(c.gains.iter_mut())
+            .chain(c.cost_hessians.iter_mut())
+            .chain(c.theta.iter_mut())
+        {
+            *v = rng.next();
+        }
+        let tl = c.layout.theta;
+        for k in 1..=tl.horizon {
+            c.theta[tl.sigma(k)] = 1.5 + 0.5 * rng.next();
+        }
+        let c = &self.core;
+        let mut patterns = Vec::with_capacity(c.layout.horizon + 1);
+        let mut p = Buf::new();
+        for k in 0..=c.layout.horizon {
+            let nz = c.block_len(k);
+            let m = c.rows_len(k);
+            let nh = c.layout.nh;
+            let mut jac_mask = vec![false; m * nz];
+            let mut model_mask = vec![false; nz * nz];
+            let mut obstacle_mask = vec![false; nz * nz];
+            c.stage_params(k, &mut p);
+            let (mut g, mut h, mut rows, mut jac) = (
+                vec![0.0; nz],
+                vec![0.0; nz * nz],
+                vec![0.0; m],
+                vec![0.0; m * nz],
+            );
+            for _trial in 0..3 {
+                let mut z: Vec<f64> = (0..nz).map(|_| rng.next()).collect();
+                // A diagonally dominant Sigma_k keeps b' Sigma b > 0: on the guarded
+                // root's exponential branch derivatives underflow to exact zeros.
+                if c.layout.variables[k].has_sigma {
+                    let (nx, start) = (c.layout.nx, nz - c.layout.ns);
+                    for i in 0..nx {
+                        z[start + packed_index(nx, i, i)] = 2.0 + 0.5 * rng.next();
+                        for j in i + 1..nx {
+                            z[start + packed_index(nx, i, j)] *= 0.3;
+                        }
+                    }
+                }
+                let w: Vec<f64> = (0..m).map(|_| rng.next()).collect();
+                let rows_f = StageEval {
+                    core: c,
+                    k,
+                    params: &p,
+                    with_params: false,
+                    kind: Kind::Rows,
+                };
+                jacobian(&rows_f, z.as_slice(), &mut rows, &mut jac);
+                mark(&mut jac_mask, &jac);
+                let model = StageEval {
+                    kind: Kind::LagrangianModel {
+                        obj_factor: 1.0,
+                        weights: &w[nh..],
+                    },
+                    ..rows_f
+                };
+                hessian(&model, z.as_slice(), &mut g, &mut h);
+                mark(&mut model_mask, &h);
+                let obstacles = StageEval {
+                    kind: Kind::LagrangianObstacles { weights: &w[..nh] },
+                    ..rows_f
+                };
+                hessian(&obstacles, z.as_slice(), &mut g, &mut h);
+                mark(&mut obstacle_mask, &h);
+            }
+            let row_cols = (0..m)
+                .map(|r| (0..nz).filter(|&a| jac_mask[r * nz + a]).collect())
+                .collect();
+            let hess_pairs = (0..nz)
+                .flat_map(|a| (0..=a).map(move |b| (a, b)))
+                .filter(|&(a, b)| model_mask[a * nz + b] || obstacle_mask[a * nz + b])
+                .collect();
+            patterns.push(StagePattern {
+                row_cols,
+                model_mask,
+                obstacle_mask,
+                hess_pairs,
+            });
+        }
+        let c = &mut self.core;
+        c.patterns = patterns;
+        (c.state, c.x_ref, c.u_ref, c.gains, c.cost_hessians, c.theta) = saved;
     }
 
     fn build_structures(&mut self) {
         let c = &self.core;
         let l = &c.layout;
-        let (nx, nu, nh, ns) = (l.nx, l.nu, l.nh, l.ns);
+        let (nx, nh, ns) = (l.nx, l.nh, l.ns);
         let n = l.horizon;
         let (mut jr, mut jc, mut hr, mut hc) = (vec![], vec![], vec![], vec![]);
         for k in 0..=n {
             let v = &l.variables[k];
             let r = &l.rows[k];
             let block = &c.blocks[k];
+            let pat = &c.patterns[k];
             if k == 0 {
                 for i in 0..nx {
                     jr.push(r.initial + i);
@@ -559,37 +691,32 @@ where
                 }
             }
             for j in 0..nh {
-                for &col in block {
+                for &a in &pat.row_cols[j] {
                     jr.push(r.obstacles + j);
-                    jc.push(col);
+                    jc.push(block[a]);
                 }
                 jr.push(r.obstacles + j);
                 jc.push(v.zeta + j);
             }
             if k < n {
                 let next = &l.variables[k + 1];
-                for i in 0..nx {
-                    jr.push(r.dynamics + i);
-                    jc.push(next.x + i);
-                    for &col in &block[..nx + nu] {
-                        jr.push(r.dynamics + i);
-                        jc.push(col);
-                    }
-                }
-                for i in 0..ns {
-                    jr.push(r.covariance + i);
-                    jc.push(next.sigma + i);
-                    for &col in block {
-                        jr.push(r.covariance + i);
-                        jc.push(col);
+                for i in 0..nx + ns {
+                    let row = r.dynamics + i;
+                    jr.push(row);
+                    jc.push(if i < nx {
+                        next.x + i
+                    } else {
+                        next.sigma + i - nx
+                    });
+                    for &a in &pat.row_cols[nh + i] {
+                        jr.push(row);
+                        jc.push(block[a]);
                     }
                 }
             }
-            for a in 0..block.len() {
-                for b in 0..=a {
-                    hr.push(block[a]);
-                    hc.push(block[b]);
-                }
+            for &(a, b) in &pat.hess_pairs {
+                hr.push(block[a]);
+                hc.push(block[b]);
             }
         }
         self.jac_rows = jr;
@@ -903,6 +1030,13 @@ where
     }
 }
 
+/// Marks the exactly-non-zero entries of `values` in `mask`.
+fn mark(mask: &mut [bool], values: &[f64]) {
+    for (m, v) in mask.iter_mut().zip(values) {
+        *m |= *v != 0.0;
+    }
+}
+
 fn check_len(what: &'static str, v: &[f64], expected: usize) -> Result<(), OcpError> {
     if v.len() == expected {
         Ok(())
@@ -1132,7 +1266,7 @@ where
         self.check_x(x)?;
         let c = &self.core;
         let l = &c.layout;
-        let (nx, nu, nh, ns) = (l.nx, l.nu, l.nh, l.ns);
+        let (nx, nh, ns) = (l.nx, l.nh, l.ns);
         let n = l.horizon;
         let mut p = Buf::new();
         let mut pos = 0;
@@ -1151,30 +1285,27 @@ where
             };
             let (rows, jac) = (&mut self.scratch.rows[..m], &mut self.scratch.jac[..m * nz]);
             jacobian(&f, &z, rows, jac);
+            let pat = &c.patterns[k];
             if k == 0 {
                 values[pos..pos + nx].fill(1.0);
                 pos += nx;
             }
             for j in 0..nh {
-                values[pos..pos + nz].copy_from_slice(&jac[j * nz..(j + 1) * nz]);
-                pos += nz;
+                for &a in &pat.row_cols[j] {
+                    values[pos] = jac[j * nz + a];
+                    pos += 1;
+                }
                 values[pos] = -1.0;
                 pos += 1;
             }
             if k < n {
-                for i in 0..nx {
+                for i in nh..nh + nx + ns {
                     values[pos] = 1.0;
                     pos += 1;
-                    let row = (nh + i) * nz;
-                    values[pos..pos + nx + nu].copy_from_slice(&jac[row..row + nx + nu]);
-                    pos += nx + nu;
-                }
-                for i in 0..ns {
-                    values[pos] = 1.0;
-                    pos += 1;
-                    let row = (nh + nx + i) * nz;
-                    values[pos..pos + nz].copy_from_slice(&jac[row..row + nz]);
-                    pos += nz;
+                    for &a in &pat.row_cols[i] {
+                        values[pos] = jac[i * nz + a];
+                        pos += 1;
+                    }
                 }
             }
         }
@@ -1202,13 +1333,6 @@ where
             let m = c.rows_len(k);
             let off = l.rows[k].obstacles;
             let nh = l.nh;
-            // The objective, dynamics and covariance rows are at most linear in Sigma_k:
-            // skip the Sigma-Sigma pairs for them; the obstacle rows get every pair.
-            let sigma_start = if l.variables[k].has_u {
-                l.nx + l.nu
-            } else {
-                l.nx
-            };
             let model = StageEval {
                 core: c,
                 k,
@@ -1225,24 +1349,23 @@ where
                 },
                 ..model
             };
+            let pat = &c.patterns[k];
             let (g, h) = (
                 &mut self.scratch.grad[..nz],
                 &mut self.scratch.hess[..nz * nz],
             );
-            hessian_masked(&model, &z, g, h, |i, _| i < sigma_start);
-            let h2 = &mut self.scratch.hess2[..nz * nz];
+            hessian_masked(&model, &z, g, h, |i, j| pat.model_mask[j * nz + i]);
             // The obstacle rows vanish from the Hessian when their weights are zero.
             if lambda[off..off + nh].iter().any(|w| *w != 0.0) {
-                hessian(&obstacles, &z, g, h2);
+                let h2 = &mut self.scratch.hess2[..nz * nz];
+                hessian_masked(&obstacles, &z, g, h2, |i, j| pat.obstacle_mask[j * nz + i]);
                 for (a, b) in h.iter_mut().zip(h2.iter()) {
                     *a += *b;
                 }
             }
-            for a in 0..nz {
-                for b in 0..=a {
-                    values[pos] = h[a * nz + b];
-                    pos += 1;
-                }
+            for &(a, b) in &pat.hess_pairs {
+                values[pos] = h[a * nz + b];
+                pos += 1;
             }
         }
         debug_assert_eq!(pos, values.len());
