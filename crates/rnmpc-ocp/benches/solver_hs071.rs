@@ -46,7 +46,11 @@ fn bench_problem<P: Nlp>(c: &mut Criterion, name: &str, mut p: P) {
 fn benches(c: &mut Criterion) {
     bench_problem(c, "hs071", solver_common::Hs071::default());
     for horizon in [15, 30, 60, 120, 240] {
-        bench_problem(c, &format!("unicycle_ocp_N{horizon}"), UnicycleTracking::new(horizon));
+        bench_problem(
+            c,
+            &format!("unicycle_ocp_N{horizon}"),
+            UnicycleTracking::new(horizon),
+        );
     }
 }
 

@@ -1,4 +1,5 @@
-//! Debug helper: prints the iteration log of one named problem (`SOLVER_DEBUG=name`).
+//! Debug helper: prints the iteration log of one named problem (`SOLVER_DEBUG=name`, a
+//! HS or outcome problem name or `Unicycle<N>`; `SOLVER_ADAPTIVE=1` for adaptive mu).
 use rnmpc_ocp::nlp::{MuStrategy, Settings, Solver};
 use rnmpc_ocp::test_problems::{hock_schittkowski, outcome::outcome_problems};
 
@@ -17,6 +18,13 @@ fn debug_log() {
             .into_iter()
             .map(|p| (p.name.to_string(), p.problem)),
     );
+    if let Some(h) = name.strip_prefix("Unicycle") {
+        let horizon: usize = h.parse().expect("UnicycleN");
+        probs.push((
+            name.clone(),
+            Box::new(rnmpc_ocp::test_problems::UnicycleTracking::new(horizon)),
+        ));
+    }
     for (n, mut p) in probs {
         if n != name {
             continue;

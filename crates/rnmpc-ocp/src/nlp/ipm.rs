@@ -330,7 +330,7 @@ impl Ipm {
                 }
             })
             .collect();
-        let kkt = KktMatrix::new(nf + ma, &hess, &jac)?;
+        let kkt = KktMatrix::new(nf + ma, nf, &hess, &jac)?;
         let dim = nf + ma;
         let z = |len: usize| vec![0.0; len];
         Ok(Self {
@@ -788,6 +788,12 @@ impl Ipm {
         matches!(o, FactorOutcome::Ok(i) if i.positive == self.nf && i.negative == self.ma)
     }
 
+    /// Assembles the Newton matrix with `delta_w, delta_c` and factorises it.
+    fn assemble_and_factor(&mut self, dw: f64, dc: f64) -> FactorOutcome {
+        self.assemble(true, true, dw, dc);
+        self.factor_timed()
+    }
+
     fn factor_timed(&mut self) -> FactorOutcome {
         let t = Instant::now();
         let o = self.kkt.factor();
@@ -801,8 +807,7 @@ impl Ipm {
     fn factorize_with_correction(&mut self) -> bool {
         let mut dw = 0.0;
         let mut dc = 0.0;
-        self.assemble(true, true, dw, dc);
-        let mut o = self.factor_timed();
+        let mut o = self.assemble_and_factor(dw, dc);
         if self.inertia_ok(o) {
             self.dw_cur = 0.0;
             self.dc_cur = 0.0;
@@ -812,8 +817,7 @@ impl Ipm {
             self.stats.inertia_corrections += 1;
             if !matches!(o, FactorOutcome::Ok(_)) && dc == 0.0 && self.ma > 0 {
                 dc = DC_BAR * self.mu.powf(KAPPA_C);
-                self.assemble(true, true, dw, dc);
-                o = self.factor_timed();
+                o = self.assemble_and_factor(dw, dc);
                 if self.inertia_ok(o) {
                     break;
                 }
@@ -833,8 +837,7 @@ impl Ipm {
             if dw > DW_MAX {
                 return false;
             }
-            self.assemble(true, true, dw, dc);
-            o = self.factor_timed();
+            o = self.assemble_and_factor(dw, dc);
             if self.inertia_ok(o) {
                 break;
             }

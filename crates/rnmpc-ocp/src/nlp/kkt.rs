@@ -20,6 +20,8 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::{LdltParams, LdltRegularization};
+use faer::perm::PermRef;
+use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LdltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky, supernodal::SupernodalLdltRef,
@@ -74,6 +76,9 @@ pub(crate) struct KktMatrix {
     pub ref_values: Vec<f64>,
     /// Compute refinement residuals with `ref_values` instead of `values`.
     pub use_ref: bool,
+    /// Use the componentwise backward error (final KKT system) instead of the normwise
+    /// one (Newton steps) in [`KktMatrix::solve_refined`].
+    pub componentwise: bool,
 }
 
 impl std::fmt::Debug for KktMatrix {
@@ -91,6 +96,7 @@ impl KktMatrix {
     /// numbering (or `NONE`), `jac` holds (reduced row `nf + k`, column) likewise.
     pub fn new(
         dim: usize,
+        n_primal: usize,
         hess: &[(usize, usize)],
         jac: &[(usize, usize)],
     ) -> Result<Self, SolverError> {
@@ -138,10 +144,11 @@ impl KktMatrix {
         let nnz = row_idx.len();
 
         let sym_pattern = SymbolicSparseColMatRef::new_checked(dim, dim, &col_ptr, None, &row_idx);
+        let (fwd, inv) = constrained_amd(sym_pattern, n_primal)?;
         let symbolic = factorize_symbolic_cholesky(
             sym_pattern,
             Side::Lower,
-            SymmetricOrdering::Amd,
+            SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, dim)),
             CholeskySymbolicParams::default(),
         )
         .map_err(|e| SolverError::SymbolicFactorization(format!("{e:?}")))?;
@@ -169,6 +176,7 @@ impl KktMatrix {
             corr: vec![0.0; dim],
             ref_values: vec![0.0; nnz],
             use_ref: false,
+            componentwise: false,
         })
     }
 
@@ -180,6 +188,19 @@ impl KktMatrix {
     /// Number of stored entries of the factor.
     pub fn factor_nnz(&self) -> usize {
         self.l_values.len()
+    }
+
+    /// Makes the current values the reference matrix of the refinement and subtracts
+    /// `eps` from the diagonal entries `first..dim` of the values to be factorised (the
+    /// static regularisation of the constraint block, see the module docs).
+    pub fn regularize_constraint_block(&mut self, first: usize, eps: f64) {
+        self.ref_values.copy_from_slice(&self.values);
+        self.use_ref = true;
+        if eps > 0.0 {
+            for i in first..self.dim {
+                self.values[self.diag_slot[i]] -= eps;
+            }
+        }
     }
 
     /// Numeric `L D L^T` of the current values, and the inertia of `D`.
@@ -258,8 +279,9 @@ impl KktMatrix {
 
     /// Solves `K x = b` (x overwrites `sol`) with up to `max_steps` refinement steps,
     /// stopping when the backward error is at most `rel_tol` or stagnates: componentwise,
-    /// `max_i |b - K x|_i / (|b|_i + (|K| |x|)_i)`, when `use_ref` is set (the final KKT
-    /// system), normwise `||b - K x|| / (||b|| + || |K| |x| ||)` otherwise.
+    /// `max_i |b - K x|_i / (|b|_i + (|K| |x|)_i)`, when `componentwise` is set (the final
+    /// KKT system), normwise `||b - K x|| / (||b|| + || |K| |x| ||)` otherwise. `K` is
+    /// `ref_values` when `use_ref` is set, else the factorised `values`.
     /// Returns that backward error (`inf` when the factor is unusable).
     pub fn solve_refined(
         &mut self,
@@ -307,7 +329,7 @@ impl KktMatrix {
                 b_max = b_max.max(rhs[i].abs());
                 kx_max = kx_max.max(denom[i]);
             }
-            if !self.use_ref {
+            if !self.componentwise {
                 // normwise backward error for the iteration's Newton systems
                 let d = b_max + kx_max;
                 rel = if d > 0.0 { r_max / d } else { r_max };
@@ -336,6 +358,204 @@ impl KktMatrix {
         }
         rel
     }
+}
+
+/// AMD ordering of the KKT pattern, post-processed so that every constraint node
+/// (index `>= n_primal`) is eliminated only when the constraint nodes eliminated so far,
+/// itself included, can be matched to distinct variable nodes already eliminated
+/// (augmenting paths in the bipartite Jacobian graph). The leading blocks of the permuted
+/// matrix `[[H, J'], [J, -D]]` then have a structurally full-rank Jacobian part, so
+/// `L D L^T` without pivoting meets no structurally zero pivot on an equality row
+/// (without this, AMD eliminates such a row first and its pivot is exactly 0). A row
+/// that cannot be matched (no variable, or structurally rank-deficient `J`) is emitted at
+/// the end. Returns `(fwd, inv)`: `fwd[k]` is the node eliminated `k`-th.
+fn constrained_amd(
+    a: SymbolicSparseColMatRef<'_, usize>,
+    n_primal: usize,
+) -> Result<(Vec<usize>, Vec<usize>), SolverError> {
+    let dim = a.nrows();
+    let nnz = a.row_idx().len();
+    let mut order = vec![0usize; dim];
+    let mut order_inv = vec![0usize; dim];
+    {
+        let req = amd::order_maybe_unsorted_scratch::<usize>(dim, nnz);
+        let mut mem = MemBuffer::try_new(req)
+            .map_err(|_| SolverError::SymbolicFactorization("out of memory".into()))?;
+        amd::order_maybe_unsorted(
+            &mut order,
+            &mut order_inv,
+            a,
+            amd::Control::default(),
+            MemStack::new(&mut mem),
+        )
+        .map_err(|e| SolverError::SymbolicFactorization(format!("{e:?}")))?;
+    }
+    let ma = dim - n_primal;
+    if ma == 0 {
+        return Ok((order, order_inv));
+    }
+    // bipartite adjacency: constraint k <-> variable j
+    let mut c_ptr = vec![0usize; ma + 1];
+    let mut v_ptr = vec![0usize; n_primal + 1];
+    for j in 0..n_primal {
+        for &r in &a.row_idx()[a.col_ptr()[j]..a.col_ptr()[j + 1]] {
+            if r >= n_primal {
+                c_ptr[r - n_primal + 1] += 1;
+                v_ptr[j + 1] += 1;
+            }
+        }
+    }
+    for k in 0..ma {
+        c_ptr[k + 1] += c_ptr[k];
+    }
+    for j in 0..n_primal {
+        v_ptr[j + 1] += v_ptr[j];
+    }
+    let mut c_adj = vec![0usize; c_ptr[ma]];
+    let mut v_adj = vec![0usize; v_ptr[n_primal]];
+    {
+        let mut cf = c_ptr.clone();
+        let mut vf = v_ptr.clone();
+        for j in 0..n_primal {
+            for &r in &a.row_idx()[a.col_ptr()[j]..a.col_ptr()[j + 1]] {
+                if r >= n_primal {
+                    let k = r - n_primal;
+                    c_adj[cf[k]] = j;
+                    cf[k] += 1;
+                    v_adj[vf[j]] = k;
+                    vf[j] += 1;
+                }
+            }
+        }
+    }
+    let mut eliminated = vec![false; n_primal];
+    let mut match_v = vec![NONE; n_primal]; // variable -> constraint
+    let mut match_c = vec![NONE; ma]; // constraint -> variable
+    let mut deferred = vec![false; ma];
+    let mut mark = vec![usize::MAX; n_primal.max(ma)];
+    let mut stamp = 0usize;
+    let mut out = Vec::with_capacity(dim);
+    // explicit stacks for the searches
+    let mut stack: Vec<(usize, usize)> = Vec::new();
+    let mut parent_c = vec![NONE; ma];
+    let mut queue: Vec<usize> = Vec::new();
+
+    // augmenting path from constraint k to an unmatched eliminated variable (DFS)
+    let augment_from = |k0: usize,
+                        stamp: usize,
+                        mark: &mut [usize],
+                        match_v: &mut [usize],
+                        match_c: &mut [usize],
+                        eliminated: &[bool],
+                        stack: &mut Vec<(usize, usize)>|
+     -> bool {
+        stack.clear();
+        stack.push((k0, c_ptr[k0]));
+        while let Some(top) = stack.last_mut() {
+            let (k, p) = *top;
+            if p == c_ptr[k + 1] {
+                stack.pop();
+                continue;
+            }
+            let j = c_adj[p];
+            top.1 += 1;
+            if !eliminated[j] || mark[j] == stamp {
+                continue;
+            }
+            mark[j] = stamp;
+            if match_v[j] == NONE {
+                // augment along the stack: each constraint on it takes the variable
+                // it last tried
+                let mut jj = j;
+                while let Some((kk, _)) = stack.pop() {
+                    let prev = match_c[kk];
+                    match_c[kk] = jj;
+                    match_v[jj] = kk;
+                    jj = prev;
+                }
+                return true;
+            }
+            stack.push((match_v[j], c_ptr[match_v[j]]));
+        }
+        false
+    };
+
+    for &node in &order {
+        if node < n_primal {
+            out.push(node);
+            eliminated[node] = true;
+            // a deferred constraint may now reach this free variable: BFS backwards
+            stamp += 1;
+            queue.clear();
+            queue.push(node);
+            mark[node] = stamp;
+            let mut head = 0;
+            let mut found = NONE;
+            let mut via = NONE;
+            'bfs: while head < queue.len() {
+                let j = queue[head];
+                head += 1;
+                for &k in &v_adj[v_ptr[j]..v_ptr[j + 1]] {
+                    if deferred[k] {
+                        found = k;
+                        via = j;
+                        break 'bfs;
+                    }
+                    let u = match_c[k];
+                    if u != NONE && u != j && mark[u] != stamp {
+                        mark[u] = stamp;
+                        parent_c[k] = j;
+                        queue.push(u);
+                    }
+                }
+            }
+            if found != NONE {
+                // k takes `via`; the constraint matched to `via` (if any) takes the
+                // variable that led to it, and so on back to `node`
+                let mut k = found;
+                let mut j = via;
+                loop {
+                    let prev = match_v[j];
+                    match_v[j] = k;
+                    match_c[k] = j;
+                    if prev == NONE {
+                        break;
+                    }
+                    k = prev;
+                    j = parent_c[k];
+                }
+                deferred[found] = false;
+                out.push(n_primal + found);
+            }
+        } else {
+            let k = node - n_primal;
+            stamp += 1;
+            if augment_from(
+                k,
+                stamp,
+                &mut mark,
+                &mut match_v,
+                &mut match_c,
+                &eliminated,
+                &mut stack,
+            ) {
+                out.push(node);
+            } else {
+                deferred[k] = true;
+            }
+        }
+    }
+    for k in 0..ma {
+        if deferred[k] {
+            out.push(n_primal + k);
+        }
+    }
+    debug_assert_eq!(out.len(), dim);
+    let mut inv = vec![0usize; dim];
+    for (p, &v) in out.iter().enumerate() {
+        inv[v] = p;
+    }
+    Ok((out, inv))
 }
 
 /// `out = A v` and `abs_out = |A| |v|` for a symmetric matrix given by its lower

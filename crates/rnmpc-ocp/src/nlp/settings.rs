@@ -27,6 +27,19 @@ pub enum MuStrategy {
     Adaptive,
 }
 
+/// How the adaptive strategy chooses `mu` in its free mode (IPOPT's `mu_oracle`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AdaptiveMuOracle {
+    /// Minimise a quality function (a model of the optimality error after the step)
+    /// over `sigma` in `mu = sigma * avg(compl)` by golden-section search, IPOPT's
+    /// default (`quality-function`, `IpQualityFunctionMuOracle.cpp`).
+    #[default]
+    QualityFunction,
+    /// Mehrotra's probing heuristic: `sigma = (mu_aff / avg(compl))^3` from the
+    /// affine-scaling step (IPOPT's `probing`).
+    Probing,
+}
+
 /// Options of the interior-point solver. IPOPT's option names and defaults where IPOPT
 /// has the option.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,6 +77,8 @@ pub struct Settings {
     pub mu_init: f64,
     /// Barrier update strategy (IPOPT `mu_strategy`, default monotone).
     pub mu_strategy: MuStrategy,
+    /// Oracle of the adaptive strategy's free mode (IPOPT `mu_oracle`, quality-function).
+    pub adaptive_mu_oracle: AdaptiveMuOracle,
     /// Final barrier parameter; with `mu_target > 0` the barrier never goes below it and
     /// the termination tests use `X Z e - mu_target e` (IPOPT `mu_target`, 0).
     pub mu_target: f64,
@@ -136,6 +151,7 @@ impl Default for Settings {
             diverging_iterates_tol: 1e20,
             mu_init: 0.1,
             mu_strategy: MuStrategy::Monotone,
+            adaptive_mu_oracle: AdaptiveMuOracle::QualityFunction,
             mu_target: 0.0,
             kappa_mu: 0.2,
             theta_mu: 1.5,

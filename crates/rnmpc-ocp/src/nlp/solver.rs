@@ -446,6 +446,7 @@ impl Solver {
         }
         self.final_kkt = FinalKkt::Unavailable;
         self.outer.kkt.use_ref = false;
+        self.outer.kkt.componentwise = false;
         self.outer
             .set_bounds(&self.x_l, &self.x_u, &self.g_l, &self.g_u);
         self.resto
@@ -610,11 +611,11 @@ impl Solver {
             FinalKkt::Pending => {
                 let o = &mut self.outer;
                 o.assemble(true, true, 0.0, 0.0);
-                o.kkt.ref_values.copy_from_slice(&o.kkt.values);
-                o.kkt.use_ref = true;
+                o.kkt.componentwise = true;
+                o.kkt.regularize_constraint_block(o.nf, 0.0);
                 let mut out = o.kkt.factor();
                 if !matches!(out, FactorOutcome::Ok(_)) && o.ma > 0 {
-                    let scale = inf_norm(&o.kkt.values).max(1.0);
+                    let scale = inf_norm(&o.kkt.ref_values).max(1.0);
                     let mut dc = 1e-12 * scale;
                     for _ in 0..4 {
                         o.kkt.values.copy_from_slice(&o.kkt.ref_values);
@@ -632,6 +633,7 @@ impl Solver {
                 }
                 if !matches!(out, FactorOutcome::Ok(_)) {
                     o.kkt.use_ref = false;
+                    o.kkt.componentwise = false;
                     self.final_kkt = FinalKkt::Unavailable;
                     return Err(SolverError::KktUnavailable("final KKT matrix is singular"));
                 }
