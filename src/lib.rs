@@ -3,6 +3,7 @@
 //! learner) into runs that a user starts from the `rl-rnmpc` command line.
 #![deny(missing_docs)]
 
+pub mod closed_loop;
 pub mod mpc;
 pub mod simulate;
 

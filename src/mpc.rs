@@ -9,8 +9,9 @@
 use rnmpc_model::obstacles::EllipticObstacles;
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
-use rnmpc_ocp::nlp::{Settings, Solution, Solver, SolverError, Status, WarmStart};
+use rnmpc_ocp::nlp::{MuStrategy, Settings, Solution, Solver, SolverError, Status, WarmStart};
 use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpError, OcpModel, RobustOcp, Scheme};
+use rnmpc_sens::{SensitivityOptions, SensitivityResult, compute};
 use wmr_sim::Scenario;
 use wmr_sim::reference::FigureEight;
 use wmr_sim::scenario::{Feedback, Margin as ScenarioMargin};
@@ -71,12 +72,26 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
     Ok(ocp)
 }
 
-/// Solver settings for closed-loop MPC: IPOPT's defaults with the adaptive barrier
-/// update and a tight tolerance (the value is good to about 1e-8 relative).
+/// Solver settings of a cold MPC solve: IPOPT's defaults with the adaptive barrier
+/// update and `tol = 1e-8`.
 pub fn closed_loop_settings() -> Settings {
     Settings {
         tol: 1e-8,
+        mu_strategy: MuStrategy::Adaptive,
         ..Settings::default()
+    }
+}
+
+/// The settings of a warm-started solve derived from cold ones: primal and dual warm
+/// start (`warm_start_init_point`) with a small initial barrier, as IPOPT recommends.
+pub fn warm_settings(cold: &Settings) -> Settings {
+    Settings {
+        warm_start_init_point: true,
+        mu_init: 1e-4,
+        warm_start_bound_push: 1e-6,
+        warm_start_bound_frac: 1e-6,
+        warm_start_mult_bound_push: 1e-6,
+        ..cold.clone()
     }
 }
 
@@ -94,13 +109,13 @@ pub struct StatusCounts {
 }
 
 impl StatusCounts {
-    fn record(&mut self, solution: &Solution) {
-        match solution.status {
+    fn record(&mut self, status: Status, iterations: usize) {
+        match status {
             Status::Solved => self.solved += 1,
             Status::SolvedToAcceptableLevel => self.acceptable += 1,
             _ => self.failed += 1,
         }
-        self.iterations += solution.statistics.iterations;
+        self.iterations += iterations;
     }
 
     /// Number of solves.
@@ -114,8 +129,12 @@ impl StatusCounts {
 struct Workspace {
     ocp: RobotOcp,
     solver: Solver,
+    cold_settings: Settings,
+    warm_settings: Settings,
     warm: WarmStart,
-    has_warm: bool,
+    /// Reference index of the last successful solve (for the shifted warm start).
+    last_success: Option<usize>,
+    counts: StatusCounts,
 }
 
 impl Workspace {
@@ -124,41 +143,90 @@ impl Workspace {
         Ok(Self {
             ocp,
             solver,
+            cold_settings: settings.clone(),
+            warm_settings: warm_settings(settings),
             warm: WarmStart::default(),
-            has_warm: false,
+            last_success: None,
+            counts: StatusCounts::default(),
         })
     }
 }
 
-/// A receding-horizon controller on the figure-eight.
+/// The outcome of one MPC solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// How the solve ended.
+    pub status: Status,
+    /// The optimal value (`V(s)` or `Q(s, a)`).
+    pub value: f64,
+    /// `u_0*` (equal to `a` for `Q`).
+    pub u0: [f64; 2],
+    /// Solver iterations.
+    pub iterations: usize,
+    /// Wall time of the solve [s].
+    pub solve_time: f64,
+    /// Sensitivities, when requested and the solve succeeded.
+    pub sensitivities: Option<SensitivityResult>,
+    /// Why sensitivities were requested but are missing (a failed solve or KKT system).
+    pub sensitivity_error: Option<String>,
+}
+
+/// How a solve is started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// From the OCP's initial guess (the reference window, `Sigma` propagated).
+    Cold,
+    /// From the previous solution of the same workspace, shifted by one stage when the
+    /// reference index advanced by one (cold when there is none).
+    Warm,
+}
+
+/// A receding-horizon controller on the figure-eight: `V(s)`, `pi(s)` and `Q(s, a)`.
 #[derive(Debug)]
 pub struct MpcController {
     reference: FigureEight,
     horizon: usize,
     policy: Workspace,
-    counts: StatusCounts,
+    action_value: Workspace,
     x_ref: Vec<f64>,
     u_ref: Vec<f64>,
-    last_k0: Option<usize>,
 }
 
 impl MpcController {
-    /// A controller of `scheme` for the scenario.
+    /// A controller of `scheme` for the scenario (its `theta`).
     ///
     /// # Errors
     /// [`MpcError`] for options that do not fit.
     pub fn new(scenario: &Scenario, scheme: Scheme, settings: &Settings) -> Result<Self, MpcError> {
-        let ocp = build_ocp(scenario, scheme)?;
         let n = scenario.horizon;
+        let policy_ocp = build_ocp(scenario, scheme)?;
+        let mut q_ocp = build_ocp(scenario, scheme)?;
+        // Fix u_0 (at a feasible placeholder) so that the Q workspace has its pattern.
+        let lo = scenario.input_bounds.lower;
+        q_ocp.set_action(Some(&lo))?;
         Ok(Self {
             reference: scenario.figure_eight(),
             horizon: n,
-            policy: Workspace::new(ocp, settings)?,
-            counts: StatusCounts::default(),
+            policy: Workspace::new(policy_ocp, settings)?,
+            action_value: Workspace::new(q_ocp, settings)?,
             x_ref: vec![0.0; (n + 1) * 3],
             u_ref: vec![0.0; n * 2],
-            last_k0: None,
         })
+    }
+
+    /// Sets `theta` (canonical order) for both `V` and `Q`.
+    ///
+    /// # Errors
+    /// [`MpcError::Ocp`] for a wrong length, non-finite entries or a negative `sigma`.
+    pub fn set_theta(&mut self, theta: &[f64]) -> Result<(), MpcError> {
+        self.policy.ocp.set_theta(theta)?;
+        self.action_value.ocp.set_theta(theta)?;
+        Ok(())
+    }
+
+    /// The current `theta`.
+    pub fn theta(&self) -> &[f64] {
+        self.policy.ocp.theta()
     }
 
     fn fill_window(&mut self, k0: usize) {
@@ -170,43 +238,130 @@ impl MpcController {
         }
     }
 
-    /// Solves `V(s)` at reference index `k0` and returns the solution (`pi(s)` is its
-    /// first input, see [`MpcController::first_input`]). Warm-starts from the shifted
-    /// previous solution when the previous call was at `k0 - 1` and succeeded.
+    /// Solves `V(s)` at reference index `k0`; `pi(s)` is the returned `u0`.
     ///
     /// # Errors
-    /// [`MpcError`] for bad data; a failed solve is a [`Status`] in the solution.
-    pub fn solve(&mut self, state: &[f64; 3], k0: usize) -> Result<&Solution, MpcError> {
+    /// [`MpcError`] for bad data (a failed solve is a [`Status`] in the evaluation).
+    pub fn evaluate_v(
+        &mut self,
+        state: &[f64; 3],
+        k0: usize,
+        start: Start,
+        sensitivities: Option<SensitivityOptions>,
+    ) -> Result<Evaluation, MpcError> {
         self.fill_window(k0);
         let w = &mut self.policy;
         w.ocp.set_problem(state, &self.x_ref, &self.u_ref)?;
-        let warm = if w.has_warm && self.last_k0 == Some(k0.wrapping_sub(1)) {
-            let prev = w.solver.solution().clone();
-            w.ocp.shifted_warm_start(&prev, &mut w.warm);
-            Some(&w.warm)
-        } else {
-            None
+        let warm = match (start, w.last_success) {
+            (Start::Warm, Some(prev)) if prev + 1 == k0 => {
+                let previous = w.solver.solution().clone();
+                w.ocp.shifted_warm_start(&previous, &mut w.warm);
+                true
+            }
+            (Start::Warm, Some(prev)) if prev == k0 => {
+                w.warm.copy_from_solution(w.solver.solution());
+                true
+            }
+            _ => false,
         };
-        let sol = w.solver.solve(&mut w.ocp, warm)?;
-        self.counts.record(sol);
-        w.has_warm = sol.status.is_success();
-        self.last_k0 = Some(k0);
-        Ok(w.solver.solution())
+        solve_workspace(w, k0, warm, sensitivities)
     }
 
-    /// `u_0` of a solution.
-    pub fn first_input(&self, solution: &Solution) -> [f64; 2] {
-        let u = self.policy.ocp.first_input(&solution.x);
-        [u[0], u[1]]
+    /// Solves `Q(s, a)` at reference index `k0`. With [`Start::Warm`] it starts from the
+    /// last `V` solution at the same `(s, k0)` (the same NLP but for the fixed `u_0`).
+    ///
+    /// # Errors
+    /// [`MpcError`] for bad data or an action outside the input bounds.
+    pub fn evaluate_q(
+        &mut self,
+        state: &[f64; 3],
+        k0: usize,
+        action: &[f64; 2],
+        start: Start,
+        sensitivities: Option<SensitivityOptions>,
+    ) -> Result<Evaluation, MpcError> {
+        self.fill_window(k0);
+        let w = &mut self.action_value;
+        w.ocp.set_problem(state, &self.x_ref, &self.u_ref)?;
+        w.ocp.set_action(Some(action))?;
+        let policy_matches =
+            self.policy.last_success == Some(k0) && self.policy.ocp.state() == state.as_slice();
+        let warm = start == Start::Warm && policy_matches;
+        if warm {
+            w.warm.copy_from_solution(self.policy.solver.solution());
+            let u0 = w.ocp.layout().variables[0].u;
+            w.warm.x[u0..u0 + 2].copy_from_slice(action);
+        }
+        solve_workspace(w, k0, warm, sensitivities)
     }
 
-    /// Outcome counts so far.
-    pub fn counts(&self) -> &StatusCounts {
-        &self.counts
+    /// Outcome counts of the `V` solves.
+    pub fn policy_counts(&self) -> &StatusCounts {
+        &self.policy.counts
     }
 
-    /// The OCP (for its layout and data).
+    /// Outcome counts of the `Q` solves.
+    pub fn q_counts(&self) -> &StatusCounts {
+        &self.action_value.counts
+    }
+
+    /// The `V` OCP (for its layout and data).
     pub fn ocp(&self) -> &RobotOcp {
         &self.policy.ocp
     }
+
+    /// The last `V` solution.
+    pub fn last_policy_solution(&self) -> &Solution {
+        self.policy.solver.solution()
+    }
+
+    /// The last `Q` solution (`q = true`) or `V` solution.
+    pub fn last_q_or_policy(&self, q: bool) -> &Solution {
+        if q {
+            self.action_value.solver.solution()
+        } else {
+            self.policy.solver.solution()
+        }
+    }
+}
+
+fn solve_workspace(
+    w: &mut Workspace,
+    k0: usize,
+    warm: bool,
+    sensitivities: Option<SensitivityOptions>,
+) -> Result<Evaluation, MpcError> {
+    let settings = if warm {
+        w.warm_settings.clone()
+    } else {
+        w.cold_settings.clone()
+    };
+    w.solver.set_settings(settings)?;
+    let sol = w.solver.solve(&mut w.ocp, warm.then_some(&w.warm))?;
+    let (status, value, iterations, solve_time) = (
+        sol.status,
+        sol.objective,
+        sol.statistics.iterations,
+        sol.statistics.time_total,
+    );
+    let u = w.ocp.first_input(&sol.x);
+    let u0 = [u[0], u[1]];
+    w.counts.record(status, iterations);
+    w.last_success = status.is_success().then_some(k0);
+    let (mut sens, mut sens_err) = (None, None);
+    if let Some(options) = sensitivities {
+        match compute(&mut w.solver, &mut w.ocp, options) {
+            Ok(r) => sens = Some(r),
+            Err(e) => sens_err = Some(e.to_string()),
+        }
+    }
+    Ok(Evaluation {
+        status,
+        value,
+        u0,
+        iterations,
+        solve_time,
+        sensitivities: sens,
+        sensitivity_error: sens_err,
+    })
 }

@@ -1,16 +1,32 @@
-//! `rnmpc-sens`: sensitivities of a parametric NLP's solution.
+//! `rnmpc-sens`: parametric sensitivities of an NLP solution.
 //!
-//! For `min_x f(x; theta) s.t. g(x; theta) in [g_l, g_u]`, with Lagrangian
-//! `L = f + lambda' g` and a primal-dual solution `z* = (x*, lambda*)`:
+//! For `min_x f(x; theta) s.t. g_l <= g(x; theta) <= g_u, x_l <= x <= x_u` (bounds not
+//! depending on `theta`), with Lagrangian `L = f + lambda' g` and a primal-dual solution
+//! `z* = (x*, lambda*)` of the interior-point solver:
 //!
 //! ```text
-//!   dV/dtheta      = dL/dtheta (x*, lambda*; theta)                 (envelope theorem)
-//!   dz*/dtheta     = -K^-1 dr/dtheta                                (implicit functions)
-//!   d2V/dtheta2    = L_thth + L_thz dz*/dtheta                      (total derivative)
+//!   dV/dtheta   = L_theta(x*, lambda*; theta)                      (envelope theorem)
+//!   K dz*/dtheta = -[L_x,theta ; g_theta]                          (implicit functions)
+//!   d2V/dtheta2 = L_theta,theta + [L_theta,x  g_theta'] dz*/dtheta
+//!               = L_theta,theta - M' K^-1 M,     M = [L_x,theta ; g_theta],
 //! ```
 //!
-//! where `K` is the KKT matrix of the interior-point solver at the solution and `r` its
-//! residual. The sensitivity computations reuse the solver's final factorisation of `K`.
-//! This crate is filled by the robust-NMPC sensitivity work; it depends on `rnmpc-ocp`
-//! only.
+//! where `K = [[H + Sigma_x, J'], [J, -D_g]]` is the barrier KKT matrix at the solver's
+//! final iterate (bound multipliers and slacks eliminated; see
+//! `rnmpc_ocp::nlp::Solver::solve_kkt`), which is factorised once and reused for every
+//! right-hand side. The last form shows the exact Hessian is symmetric; it is computed
+//! that way and symmetrised against rounding. `L_theta,theta` alone is the paper's
+//! approximation of the Hessian.
+//!
+//! The problem supplies its parameter derivatives through [`ParametricNlp`];
+//! [`robust_ocp`] implements it for the robust NMPC of `rnmpc-ocp`.
 #![deny(missing_docs)]
+
+pub mod kkt;
+pub mod robust_ocp;
+pub mod sensitivity;
+
+pub use sensitivity::{
+    KktSource, ParameterDerivatives, ParametricNlp, SensitivityError, SensitivityOptions,
+    SensitivityResult, compute,
+};

@@ -884,6 +884,84 @@ where
         Ok(())
     }
 
+    /// A primal point built from a state and input trajectory (`N + 1` states, `N` inputs,
+    /// row by row): `x_0 = s`, the given `x_k` and `u_k` (inputs clipped to the bounds,
+    /// `u_0 = a` for `Q`), `Sigma_k` propagated along them, and slacks
+    /// `zeta = max(0, h + margin)` that make every obstacle row feasible. The OCP's
+    /// [`Nlp::initial_point`] is this guess on the reference window; a nominal NMPC
+    /// solution gives a better one for the robust scheme.
+    pub fn guess_from_trajectory(&self, states: &[f64], inputs: &[f64], x: &mut [f64]) {
+        let c = &self.core;
+        let l = &c.layout;
+        let (nx, nu, nd) = (l.nx, l.nu, l.nd);
+        x.fill(0.0);
+        for (k, v) in l.variables.iter().enumerate() {
+            x[v.x..v.x + nx].copy_from_slice(&states[k * nx..(k + 1) * nx]);
+            if v.has_u {
+                for i in 0..nu {
+                    let u = match (&c.action, k) {
+                        (Some(a), 0) => a[i],
+                        _ => inputs[k * nu + i]
+                            .clamp(c.config.input_lower[i], c.config.input_upper[i]),
+                    };
+                    x[v.u + i] = u;
+                }
+            }
+        }
+        x[..nx].copy_from_slice(&c.state);
+        if l.robust() {
+            // Sigma along the guess: Sigma_{k+1} = A Sigma A' + B Lambda B'.
+            let po = param_offsets(nx, nd);
+            let mut p = Buf::new();
+            let mut sigma: Buf<f64> = SmallVec::from_elem(0.0, l.ns);
+            let mut next: Buf<f64> = SmallVec::from_elem(0.0, l.ns);
+            for k in 0..l.horizon {
+                c.stage_params(k, &mut p);
+                let v = &l.variables[k];
+                let gain = &c.gains[k * nu * nx..(k + 1) * nu * nx];
+                propagate_covariance(
+                    &c.model.dynamics,
+                    &x[v.x..v.x + nx],
+                    &x[v.u..v.u + nu],
+                    &p[po.dbar..po.dbar + nd],
+                    gain,
+                    &sigma,
+                    &p[po.lambda..po.lambda + packed_len(nd)],
+                    &mut next,
+                );
+                let s1 = l.variables[k + 1].sigma;
+                x[s1..s1 + l.ns].copy_from_slice(&next);
+                sigma.copy_from_slice(&next);
+            }
+        }
+        let mut p = Buf::new();
+        let mut rows: Buf<f64> = SmallVec::new();
+        for k in 0..=l.horizon {
+            c.stage_params(k, &mut p);
+            let z: Buf<f64> = c.blocks[k].iter().map(|&i| x[i]).collect();
+            rows.clear();
+            rows.resize(l.nh, 0.0);
+            c.obstacle_rows(k, &z, &p, &mut rows);
+            let zeta = l.variables[k].zeta;
+            for j in 0..l.nh {
+                x[zeta + j] = rows[j].max(0.0);
+            }
+        }
+    }
+
+    /// The states `x_0..x_N` and inputs `u_0..u_{N-1}` of a primal vector, row by row.
+    pub fn trajectory(&self, x: &[f64], states: &mut Vec<f64>, inputs: &mut Vec<f64>) {
+        let l = &self.core.layout;
+        states.clear();
+        inputs.clear();
+        for k in 0..=l.horizon {
+            states.extend_from_slice(l.state(x, k));
+            if k < l.horizon {
+                inputs.extend_from_slice(l.input(x, k));
+            }
+        }
+    }
+
     /// The first input `u_0` of a primal vector.
     pub fn first_input<'a>(&self, x: &'a [f64]) -> &'a [f64] {
         self.core.layout.input(x, 0)
@@ -946,6 +1024,17 @@ where
         }
     }
 
+    /// The gradient of stage `k`'s Lagrangian piece in `(z_k, p_k)` at `(x, lambda)` (the
+    /// `hessian` and `rows_jacobian` fields are left empty): enough for `dL/dtheta`.
+    pub fn stage_parameter_gradient(
+        &self,
+        k: usize,
+        x: &[f64],
+        lambda: &[f64],
+    ) -> StageParameterDerivatives {
+        self.stage_derivatives(k, x, lambda, false)
+    }
+
     /// Derivatives of stage `k`'s Lagrangian piece and rows in `(z_k, p_k)` at the primal
     /// point `x` with multipliers `lambda` and objective factor 1 (for sensitivities).
     pub fn stage_parameter_derivatives(
@@ -953,6 +1042,16 @@ where
         k: usize,
         x: &[f64],
         lambda: &[f64],
+    ) -> StageParameterDerivatives {
+        self.stage_derivatives(k, x, lambda, true)
+    }
+
+    fn stage_derivatives(
+        &self,
+        k: usize,
+        x: &[f64],
+        lambda: &[f64],
+        second_order: bool,
     ) -> StageParameterDerivatives {
         let c = &self.core;
         let l = &c.layout;
@@ -1001,14 +1100,21 @@ where
             },
         };
         let dim = nz + po.len;
-        let (mut g, mut h) = (vec![0.0; dim], vec![0.0; dim * dim]);
-        hessian(&f, zp.as_slice(), &mut g, &mut h);
-        let rows_f = StageEval {
-            kind: Kind::Rows,
-            ..f
-        };
-        let (mut v, mut jac) = (vec![0.0; rows_len], vec![0.0; rows_len * dim]);
-        jacobian(&rows_f, zp.as_slice(), &mut v, &mut jac);
+        let mut g = vec![0.0; dim];
+        let (mut h, mut jac) = (Vec::new(), Vec::new());
+        if second_order {
+            h = vec![0.0; dim * dim];
+            hessian(&f, zp.as_slice(), &mut g, &mut h);
+            let rows_f = StageEval {
+                kind: Kind::Rows,
+                ..f
+            };
+            let mut v = vec![0.0; rows_len];
+            jac = vec![0.0; rows_len * dim];
+            jacobian(&rows_f, zp.as_slice(), &mut v, &mut jac);
+        } else {
+            gradient(&f, zp.as_slice(), &mut g);
+        }
         StageParameterDerivatives {
             block,
             theta_index,
@@ -1103,48 +1209,7 @@ where
 
     fn initial_point(&self, x: &mut [f64]) {
         let c = &self.core;
-        let l = &c.layout;
-        let (nx, nu, nd) = (l.nx, l.nu, l.nd);
-        x.fill(0.0);
-        for (k, v) in l.variables.iter().enumerate() {
-            x[v.x..v.x + nx].copy_from_slice(&c.x_ref[k * nx..(k + 1) * nx]);
-            if v.has_u {
-                for i in 0..nu {
-                    let u = match (&c.action, k) {
-                        (Some(a), 0) => a[i],
-                        _ => c.u_ref[k * nu + i]
-                            .clamp(c.config.input_lower[i], c.config.input_upper[i]),
-                    };
-                    x[v.u + i] = u;
-                }
-            }
-        }
-        x[..nx].copy_from_slice(&c.state);
-        if l.robust() {
-            // Sigma along the guess: Sigma_{k+1} = A Sigma A' + B Lambda B'.
-            let po = param_offsets(nx, nd);
-            let mut p = Buf::new();
-            let mut sigma: Vec<f64> = vec![0.0; l.ns];
-            let mut next = vec![0.0; l.ns];
-            for k in 0..l.horizon {
-                c.stage_params(k, &mut p);
-                let v = &l.variables[k];
-                let gain = &c.gains[k * nu * nx..(k + 1) * nu * nx];
-                propagate_covariance(
-                    &c.model.dynamics,
-                    &x[v.x..v.x + nx],
-                    &x[v.u..v.u + nu],
-                    &p[po.dbar..po.dbar + nd],
-                    gain,
-                    &sigma,
-                    &p[po.lambda..po.lambda + packed_len(nd)],
-                    &mut next,
-                );
-                let s1 = l.variables[k + 1].sigma;
-                x[s1..s1 + l.ns].copy_from_slice(&next);
-                sigma.copy_from_slice(&next);
-            }
-        }
+        self.guess_from_trajectory(&c.x_ref, &c.u_ref, x);
     }
 
     fn jacobian_nnz(&self) -> usize {

@@ -1,0 +1,126 @@
+//! Closed-loop runs of the NMPC schemes on the real plant.
+//!
+//! At step `k` the controller solves `V(s_k)` at reference index `k`, warm-started from
+//! the shifted solution of step `k - 1`. A failed solve is handled, never fatal: it is
+//! retried from a cold start (the reference window), and if that fails as well, the
+//! plant receives the previous plan's next input (the shifted plan), or the reference
+//! input clipped to the bounds when there is no plan. Every attempt's status is counted.
+
+use rnmpc_ocp::nlp::Settings;
+use rnmpc_ocp::ocp::Scheme;
+use wmr_sim::Scenario;
+use wmr_sim::closed_loop::{ClosedLoopRun, run};
+
+use crate::mpc::{MpcController, MpcError, Start, StatusCounts};
+
+/// How each step's input was obtained.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FallbackCounts {
+    /// Steps solved warm.
+    pub warm: usize,
+    /// Steps solved by a cold retry after a failed warm solve (or cold by design).
+    pub cold: usize,
+    /// Steps that applied the previous plan's next input.
+    pub previous_plan: usize,
+    /// Steps that applied the clipped reference input.
+    pub reference_input: usize,
+}
+
+/// A closed-loop run of one scheme.
+#[derive(Debug, Clone)]
+pub struct SchemeRun {
+    /// The scheme.
+    pub scheme: Scheme,
+    /// The plant's trajectory and laps.
+    pub run: ClosedLoopRun,
+    /// Statuses of every `V` solve (warm and cold attempts).
+    pub statuses: StatusCounts,
+    /// How the applied inputs were obtained.
+    pub fallbacks: FallbackCounts,
+    /// Wall time of each step's solves [s].
+    pub solve_times: Vec<f64>,
+    /// Iterations of each step's successful solve (0 for a fallback step).
+    pub iterations: Vec<usize>,
+}
+
+/// Runs `steps` steps of `scheme` from the scenario's initial state.
+///
+/// # Errors
+/// [`MpcError`] for options or data that do not fit (never for a failed solve).
+pub fn run_scheme(
+    scenario: &Scenario,
+    scheme: Scheme,
+    settings: &Settings,
+    steps: usize,
+) -> Result<SchemeRun, MpcError> {
+    let mut controller = MpcController::new(scenario, scheme, settings)?;
+    let reference = scenario.figure_eight();
+    let (lo, hi) = (scenario.input_bounds.lower, scenario.input_bounds.upper);
+    let mut fallbacks = FallbackCounts::default();
+    let mut solve_times = Vec::with_capacity(steps);
+    let mut iterations = Vec::with_capacity(steps);
+    let mut plan: Vec<[f64; 2]> = Vec::new();
+    let mut error: Option<MpcError> = None;
+    let out = run(scenario, steps, |k, s| {
+        if error.is_some() {
+            return reference.input(k);
+        }
+        let mut time = 0.0;
+        let mut input = None;
+        for (attempt, start) in [Start::Warm, Start::Cold].into_iter().enumerate() {
+            match controller.evaluate_v(s, k, start, None) {
+                Ok(e) => {
+                    time += e.solve_time;
+                    if e.status.is_success() {
+                        if attempt == 0 && k > 0 {
+                            fallbacks.warm += 1;
+                        } else {
+                            fallbacks.cold += 1;
+                        }
+                        iterations.push(e.iterations);
+                        input = Some(e.u0);
+                        let sol = controller.last_policy_solution();
+                        let l = controller.ocp().layout();
+                        plan = (1..l.horizon)
+                            .map(|j| {
+                                let u = l.input(&sol.x, j);
+                                [u[0], u[1]]
+                            })
+                            .collect();
+                        break;
+                    }
+                }
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
+            }
+        }
+        solve_times.push(time);
+        match input {
+            Some(u) => u,
+            None => {
+                iterations.push(0);
+                if plan.is_empty() {
+                    fallbacks.reference_input += 1;
+                    let r = reference.input(k);
+                    [r[0].clamp(lo[0], hi[0]), r[1].clamp(lo[1], hi[1])]
+                } else {
+                    fallbacks.previous_plan += 1;
+                    plan.remove(0)
+                }
+            }
+        }
+    });
+    if let Some(e) = error {
+        return Err(e);
+    }
+    Ok(SchemeRun {
+        scheme,
+        run: out,
+        statuses: controller.policy_counts().clone(),
+        fallbacks,
+        solve_times,
+        iterations,
+    })
+}

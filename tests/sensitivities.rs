@@ -1,0 +1,214 @@
+//! Sensitivities of the robust NMPC against central finite differences of re-solved
+//! problems: `dV/dtheta`, `dQ/dtheta`, `dpi/dtheta` and the exact Hessian.
+
+use rl_rnmpc::mpc::{Evaluation, MpcController, Start};
+use rnmpc_ocp::nlp::Settings;
+use rnmpc_ocp::ocp::Scheme;
+use rnmpc_sens::SensitivityOptions;
+use wmr_sim::Scenario;
+
+fn tight() -> Settings {
+    Settings {
+        tol: 1e-11,
+        ..Settings::default()
+    }
+}
+
+struct Case {
+    name: &'static str,
+    state: [f64; 3],
+    k0: usize,
+    theta: Vec<f64>,
+    action: Option<[f64; 2]>,
+}
+
+fn eval(c: &mut MpcController, case: &Case, theta: &[f64], sens: bool) -> Evaluation {
+    c.set_theta(theta).unwrap();
+    let opts = sens.then(SensitivityOptions::default);
+    let e = match case.action {
+        None => c
+            .evaluate_v(&case.state, case.k0, Start::Cold, opts)
+            .unwrap(),
+        Some(a) => c
+            .evaluate_q(&case.state, case.k0, &a, Start::Cold, opts)
+            .unwrap(),
+    };
+    assert!(e.status.is_success(), "{}: {:?}", case.name, e.status);
+    e
+}
+
+fn report(
+    case: &Case,
+    scenario: &Scenario,
+) -> (Vec<(usize, usize)>, rnmpc_sens::SensitivityResult) {
+    let mut c = MpcController::new(scenario, Scheme::Robust, &tight()).unwrap();
+    let base = eval(&mut c, case, &case.theta, true);
+    let s = base
+        .sensitivities
+        .clone()
+        .unwrap_or_else(|| panic!("{:?}", base.sensitivity_error));
+    let p = case.theta.len();
+    let (mut worst_g, mut worst_pi, mut worst_h) = (0.0f64, 0.0f64, 0.0f64);
+    let gscale = s.gradient.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for i in 0..p {
+        let h = 1e-5 * case.theta[i].abs().max(1.0);
+        let mut tp = case.theta.clone();
+        let mut tm = case.theta.clone();
+        tp[i] += h;
+        tm[i] -= h;
+        if i >= 60 && tm[i] < 0.0 {
+            continue;
+        }
+        let ep = eval(&mut c, case, &tp, true);
+        let em = eval(&mut c, case, &tm, true);
+        let fd = (ep.value - em.value) / (2.0 * h);
+        let err = (fd - s.gradient[i]).abs() / (1.0 + gscale);
+        worst_g = worst_g.max(err);
+        if err > 1e-5 {
+            eprintln!("{}: grad[{i}] sens {} fd {}", case.name, s.gradient[i], fd);
+        }
+        let u0 = c.ocp().layout().variables[0].u;
+        for j in 0..2 {
+            let fd_pi = (ep.u0[j] - em.u0[j]) / (2.0 * h);
+            let an = s.dx_dtheta[(u0 + j) * p + i];
+            worst_pi = worst_pi.max((fd_pi - an).abs() / (1.0 + an.abs()));
+        }
+        let (gp, gm) = (
+            &ep.sensitivities.as_ref().unwrap().gradient,
+            &em.sensitivities.as_ref().unwrap().gradient,
+        );
+        for j in 0..p {
+            let fd_h = (gp[j] - gm[j]) / (2.0 * h);
+            let an = s.exact_hessian[j * p + i];
+            let e = (fd_h - an).abs() / (1.0 + an.abs());
+            if e > 1e-3 {
+                eprintln!("{}: hess[{j},{i}] exact {an} fd {fd_h}", case.name);
+            }
+            worst_h = worst_h.max(e);
+        }
+    }
+    // Which tightened obstacle rows are active (multiplier > 0 beyond stage 0)?
+    let sol = {
+        eval(&mut c, case, &case.theta, false);
+        c.last_q_or_policy(case.action.is_some()).clone()
+    };
+    let lay = c.ocp().layout().clone();
+    let active: Vec<(usize, usize)> = (1..=lay.horizon)
+        .flat_map(|k| (0..lay.nh).map(move |j| (k, j)))
+        .filter(|&(k, j)| sol.lambda[lay.rows[k].obstacles + j] > 1e-6)
+        .collect();
+    eprintln!(
+        "{}: V = {}, |grad| = {gscale:.3e}, worst grad err {worst_g:.2e}, dpi {worst_pi:.2e}, \
+         hess {worst_h:.2e}, kkt residual {:.1e} ({:?}), active tightened rows {:?}",
+        case.name, base.value, s.kkt_residual, s.kkt_source, active
+    );
+    assert!(worst_g < 1e-6, "{}: gradient error {worst_g:e}", case.name);
+    assert!(
+        worst_pi < 1e-6,
+        "{}: dpi/dtheta error {worst_pi:e}",
+        case.name
+    );
+    assert!(worst_h < 1e-4, "{}: Hessian error {worst_h:e}", case.name);
+    let p = case.theta.len();
+    for a in 0..p {
+        for b in 0..p {
+            assert_eq!(s.exact_hessian[a * p + b], s.exact_hessian[b * p + a]);
+        }
+    }
+    (active, s)
+}
+
+fn on_reference(s: &Scenario, k0: usize) -> [f64; 3] {
+    s.figure_eight().state(k0)
+}
+
+fn perturbed_theta(s: &Scenario) -> Vec<f64> {
+    let mut t = s.theta.to_canonical();
+    let m = [0.3, -0.1, 0.05, 0.2, 0.1, -0.04, 0.0, 0.07, 0.2];
+    t[..9].copy_from_slice(&m);
+    for k in 0..15 {
+        t[9 + 3 * k] = 0.02 * (k as f64 / 15.0);
+        t[9 + 3 * k + 1] = -0.03;
+        t[9 + 3 * k + 2] = 0.01;
+    }
+    t[54..60].copy_from_slice(&[0.05, 0.01, 0.0, 0.2, 0.08, 0.15]);
+    for k in 0..15 {
+        t[60 + k] = 2.0 + 0.1 * k as f64;
+    }
+    t
+}
+
+#[test]
+fn at_the_start() {
+    let s = Scenario::paper().unwrap();
+    let theta = s.theta.to_canonical();
+    report(
+        &Case {
+            name: "start",
+            state: s.initial_state,
+            k0: 0,
+            theta,
+            action: None,
+        },
+        &s,
+    );
+}
+
+#[test]
+fn near_each_obstacle_with_its_tightened_row_active() {
+    let s = Scenario::paper().unwrap();
+    let theta = s.theta.to_canonical();
+    for (name, k0, obstacle) in [
+        ("obstacle 1", 72, 0),
+        ("obstacle 2", 232, 1),
+        ("obstacle 3", 28, 2),
+    ] {
+        let (active, _) = report(
+            &Case {
+                name,
+                state: on_reference(&s, k0),
+                k0,
+                theta: theta.clone(),
+                action: None,
+            },
+            &s,
+        );
+        assert!(
+            active.iter().any(|&(_, j)| j == obstacle),
+            "{name}: no active tightened row"
+        );
+    }
+}
+
+#[test]
+fn at_a_perturbed_theta() {
+    let s = Scenario::paper().unwrap();
+    let theta = perturbed_theta(&s);
+    report(
+        &Case {
+            name: "perturbed theta",
+            state: on_reference(&s, 30),
+            k0: 30,
+            theta,
+            action: None,
+        },
+        &s,
+    );
+}
+
+#[test]
+fn q_with_the_action_on_an_input_bound() {
+    let s = Scenario::paper().unwrap();
+    let theta = s.theta.to_canonical();
+    let state = on_reference(&s, 70);
+    report(
+        &Case {
+            name: "Q on bound",
+            state,
+            k0: 70,
+            theta,
+            action: Some([1.0, -0.3]),
+        },
+        &s,
+    );
+}
