@@ -1694,6 +1694,64 @@ impl Ipm {
         phi.is_finite() && theta <= outer.theta_max && outer.filter_acceptable(theta, phi)
     }
 
+    /// Takes the primal point `(x, s)` found by the restoration phase and updates the
+    /// bound multipliers as IPOPT does: the whole primal change is treated as one
+    /// primal-dual Newton step, `dz = (mu - z * slack_new) / slack_old`, applied with the
+    /// fraction-to-the-boundary step; if the largest multiplier then exceeds
+    /// `bound_mult_reset_threshold` all of them are reset to 1.
+    pub fn accept_restored_point(&mut self, x: &[f64], s: &[f64], set: &Settings) {
+        let mu = self.mu;
+        let step = |z: f64, old: f64, new: f64| (mu - z * new) / old;
+        for j in 0..self.nf {
+            self.dzl[j] = if self.hl[j] {
+                step(self.zl[j], self.x[j] - self.xl[j], x[j] - self.xl[j])
+            } else {
+                0.0
+            };
+            self.dzu[j] = if self.hu[j] {
+                step(self.zu[j], self.xu[j] - self.x[j], self.xu[j] - x[j])
+            } else {
+                0.0
+            };
+        }
+        for k in 0..self.ma {
+            self.dvl[k] = if self.hdl[k] {
+                step(self.vl[k], self.s[k] - self.dl[k], s[k] - self.dl[k])
+            } else {
+                0.0
+            };
+            self.dvu[k] = if self.hdu[k] {
+                step(self.vu[k], self.du[k] - self.s[k], self.du[k] - s[k])
+            } else {
+                0.0
+            };
+        }
+        let alpha = self.ftb_dual(self.tau);
+        let mut zmax: f64 = 0.0;
+        for j in 0..self.nf {
+            self.zl[j] += alpha * self.dzl[j];
+            self.zu[j] += alpha * self.dzu[j];
+            zmax = zmax.max(self.zl[j]).max(self.zu[j]);
+        }
+        for k in 0..self.ma {
+            self.vl[k] += alpha * self.dvl[k];
+            self.vu[k] += alpha * self.dvu[k];
+            zmax = zmax.max(self.vl[k]).max(self.vu[k]);
+        }
+        if !(zmax <= set.bound_mult_reset_threshold) {
+            for j in 0..self.nf {
+                self.zl[j] = if self.hl[j] { 1.0 } else { 0.0 };
+                self.zu[j] = if self.hu[j] { 1.0 } else { 0.0 };
+            }
+            for k in 0..self.ma {
+                self.vl[k] = if self.hdl[k] { 1.0 } else { 0.0 };
+                self.vu[k] = if self.hdu[k] { 1.0 } else { 0.0 };
+            }
+        }
+        self.x.copy_from_slice(x);
+        self.s.copy_from_slice(s);
+    }
+
     /// Sets `delta_w` state after restoration (IPOPT keeps its last value).
     pub fn after_restoration(&mut self) {
         self.tiny_steps = 0;

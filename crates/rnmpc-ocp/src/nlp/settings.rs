@@ -129,6 +129,14 @@ pub struct Settings {
     /// Required reduction of the infeasibility before the restoration phase returns
     /// (IPOPT `required_infeasibility_reduction`, 0.9).
     pub required_infeasibility_reduction: f64,
+    /// After the restoration phase the bound multipliers are updated by a Newton step for
+    /// complementarity and all reset to 1 when the largest exceeds this (IPOPT
+    /// `bound_mult_reset_threshold`, 1e3).
+    pub bound_mult_reset_threshold: f64,
+    /// After the restoration phase the constraint multipliers are the least-squares
+    /// estimate when its max-norm is at most this, else 0; 0 always resets them to 0
+    /// (IPOPT `constr_mult_reset_threshold`, 0).
+    pub constr_mult_reset_threshold: f64,
     /// Verbosity of the iteration log: 0 is silent; 1 or more writes one line per
     /// iteration to the log writer installed with [`super::Solver::set_log_writer`].
     pub print_level: u8,
@@ -171,6 +179,8 @@ impl Default for Settings {
             max_refinement_steps: 10,
             resto_penalty_parameter: 1000.0,
             required_infeasibility_reduction: 0.9,
+            bound_mult_reset_threshold: 1e3,
+            constr_mult_reset_threshold: 0.0,
             print_level: 0,
         }
     }
@@ -269,6 +279,14 @@ impl Settings {
             });
         }
         positive("resto_penalty_parameter", self.resto_penalty_parameter)?;
+        nonnegative(
+            "bound_mult_reset_threshold",
+            self.bound_mult_reset_threshold,
+        )?;
+        nonnegative(
+            "constr_mult_reset_threshold",
+            self.constr_mult_reset_threshold,
+        )?;
         open_unit(
             "required_infeasibility_reduction",
             self.required_infeasibility_reduction,

@@ -851,30 +851,14 @@ fn restoration(
     outer.stats.restoration_iterations += inner.stats.iterations - iters_before;
     match end {
         RunEnd::RestoSuccess => {
-            outer.x.copy_from_slice(&inner.x[..nfo]);
-            outer.s.copy_from_slice(&inner.s);
-            outer.zl.copy_from_slice(&inner.zl[..nfo]);
-            outer.zu.copy_from_slice(&inner.zu[..nfo]);
-            outer.vl.copy_from_slice(&inner.vl);
-            outer.vu.copy_from_slice(&inner.vu);
-            let zmax = inf_norm(&outer.zl)
-                .max(inf_norm(&outer.zu))
-                .max(inf_norm(&outer.vl))
-                .max(inf_norm(&outer.vu));
-            if zmax > 1e3 {
-                for j in 0..nfo {
-                    outer.zl[j] = if outer.hl[j] { 1.0 } else { 0.0 };
-                    outer.zu[j] = if outer.hu[j] { 1.0 } else { 0.0 };
-                }
-                for k in 0..ma {
-                    outer.vl[k] = if outer.hdl[k] { 1.0 } else { 0.0 };
-                    outer.vu[k] = if outer.hdu[k] { 1.0 } else { 0.0 };
-                }
-            }
+            outer.accept_restored_point(&inner.x[..nfo], &inner.s, set);
             if !outer.evaluate_current(prob) {
                 return Err(Status::InvalidNumber);
             }
-            outer.least_squares_y(set.constr_mult_init_max.max(1e-300), set);
+            outer.y.fill(0.0);
+            if set.constr_mult_reset_threshold > 0.0 {
+                outer.least_squares_y(set.constr_mult_reset_threshold, set);
+            }
             outer.after_restoration();
             Ok(())
         }
