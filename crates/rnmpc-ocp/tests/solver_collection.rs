@@ -2,18 +2,17 @@
 //! (both barrier strategies) and on the outcome problems (infeasible, unbounded,
 //! degenerate, NaN callbacks, fixed variables, range constraints).
 
-use rnmpc_ocp::nlp::{MuStrategy, Settings, Solver, Status};
+use rnmpc_ocp::nlp::{AdaptiveMuOracle, MuStrategy, Settings, Solver, Status};
 use rnmpc_ocp::test_problems::hock_schittkowski;
 use rnmpc_ocp::test_problems::outcome::{Expected, outcome_problems};
 
-/// Known failures (problem name, strategy), kept visible rather than hidden:
-/// - HS055 with monotone mu ends `Solved` at f = 6.6667 instead of f* = 6.3333 (adaptive
-///   reaches f*).
+/// Known failures (problem name, strategy), kept visible rather than hidden (HS055 with
+/// monotone mu ends at the other end of its feasible segment, f = 20/3, a legitimate
+/// second local minimum listed in `other_local_minima`, so it is not a failure):
 /// - WaechterBiegler (the Waechter-Biegler 2000 counterexample): the iterates stall at the
 ///   bounds, the restoration phase then converges to the local minimiser (-1, 0, 0) of the
 ///   l1 infeasibility, and the solver reports `LocalInfeasibility`; IPOPT solves it.
 const KNOWN_FAILURES: &[(&str, MuStrategy)] = &[
-    ("HS055", MuStrategy::Monotone),
     ("WaechterBiegler", MuStrategy::Monotone),
     ("WaechterBiegler", MuStrategy::Adaptive),
 ];
@@ -114,6 +113,30 @@ fn outcome_problems_end_as_expected() {
             if !ok && !known(p.name, strategy) {
                 failures.push(line);
             }
+        }
+    }
+    assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));
+}
+
+/// The quality-function oracle (IPOPT's default `mu_oracle`, not this crate's default):
+/// every HS problem but HS055 (rank-deficient equalities; ends `RestorationFailed` after
+/// the oracle drops `mu` to 1e-8 at iteration 3) is solved.
+#[test]
+fn hock_schittkowski_adaptive_quality_function() {
+    let mut failures = Vec::new();
+    for mut p in hock_schittkowski() {
+        let settings = Settings {
+            mu_strategy: MuStrategy::Adaptive,
+            adaptive_mu_oracle: AdaptiveMuOracle::QualityFunction,
+            ..Settings::default()
+        };
+        let mut solver = Solver::new(&*p.problem, settings).expect("valid problem");
+        let sol = solver.solve(&mut *p.problem, None).expect("solve runs");
+        let ok_f = std::iter::once(p.f_opt)
+            .chain(p.other_local_minima.iter().copied())
+            .any(|f| rel_err(sol.objective, f) <= 1e-6);
+        if !(sol.status.is_success() && ok_f && sol.constr_viol <= 1e-4) && p.name != "HS055" {
+            failures.push(format!("{} {:?} f {}", p.name, sol.status, sol.objective));
         }
     }
     assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));

@@ -22,21 +22,29 @@ pub enum MuStrategy {
     #[default]
     Monotone,
     /// Nocedal, Waechter and Waltz (2009): each iteration `mu = sigma * avg(compl)` with
-    /// `sigma` from Mehrotra's probing heuristic, globalised by a KKT-error progress test
-    /// that falls back to monotone mode on insufficient progress.
+    /// `sigma` from the [`AdaptiveMuOracle`], globalised by IPOPT's `kkt-error` progress
+    /// test (the KKT error must fall below 0.9999 times one of the last 4 reference
+    /// values) that falls back to monotone mode on insufficient progress.
     Adaptive,
 }
 
 /// How the adaptive strategy chooses `mu` in its free mode (IPOPT's `mu_oracle`).
+///
+/// The default here is [`AdaptiveMuOracle::Probing`], unlike IPOPT (whose default is
+/// the quality function): on this crate's Hock-Schittkowski set probing solved all 72
+/// problems in 768 iterations, the quality function 71 in 799 (HS055, whose Jacobian is
+/// rank-deficient, ends `RestorationFailed` after the oracle drops `mu` to 1e-8 at
+/// iteration 3); on the unicycle OCP the quality function needs fewer iterations
+/// (392 against 798 over the horizons 15..240). See `docs/solver.md`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AdaptiveMuOracle {
     /// Minimise a quality function (a model of the optimality error after the step)
-    /// over `sigma` in `mu = sigma * avg(compl)` by golden-section search, IPOPT's
-    /// default (`quality-function`, `IpQualityFunctionMuOracle.cpp`).
-    #[default]
+    /// over `sigma` in `mu = sigma * avg(compl)` by golden-section search (IPOPT's
+    /// `quality-function`, its default; `IpQualityFunctionMuOracle.cpp`).
     QualityFunction,
     /// Mehrotra's probing heuristic: `sigma = (mu_aff / avg(compl))^3` from the
-    /// affine-scaling step (IPOPT's `probing`).
+    /// affine-scaling step, capped at 100 (IPOPT's `probing`).
+    #[default]
     Probing,
 }
 
@@ -77,7 +85,8 @@ pub struct Settings {
     pub mu_init: f64,
     /// Barrier update strategy (IPOPT `mu_strategy`, default monotone).
     pub mu_strategy: MuStrategy,
-    /// Oracle of the adaptive strategy's free mode (IPOPT `mu_oracle`, quality-function).
+    /// Oracle of the adaptive strategy's free mode (IPOPT `mu_oracle`; default here
+    /// probing, IPOPT's is quality-function: see [`AdaptiveMuOracle`]).
     pub adaptive_mu_oracle: AdaptiveMuOracle,
     /// Final barrier parameter; with `mu_target > 0` the barrier never goes below it and
     /// the termination tests use `X Z e - mu_target e` (IPOPT `mu_target`, 0).
@@ -159,7 +168,7 @@ impl Default for Settings {
             diverging_iterates_tol: 1e20,
             mu_init: 0.1,
             mu_strategy: MuStrategy::Monotone,
-            adaptive_mu_oracle: AdaptiveMuOracle::QualityFunction,
+            adaptive_mu_oracle: AdaptiveMuOracle::Probing,
             mu_target: 0.0,
             kappa_mu: 0.2,
             theta_mu: 1.5,
