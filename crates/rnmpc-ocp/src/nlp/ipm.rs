@@ -1910,7 +1910,7 @@ impl Ipm {
             self.vu[k] += alpha * self.dvu[k];
             zmax = zmax.max(self.vl[k]).max(self.vu[k]);
         }
-        if !(zmax <= set.bound_mult_reset_threshold) {
+        if zmax > set.bound_mult_reset_threshold || zmax.is_nan() {
             for j in 0..self.nf {
                 self.zl[j] = if self.hl[j] { 1.0 } else { 0.0 };
                 self.zu[j] = if self.hu[j] { 1.0 } else { 0.0 };
