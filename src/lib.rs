@@ -6,6 +6,7 @@
 pub mod closed_loop;
 pub mod mpc;
 pub mod simulate;
+pub mod solve;
 
 /// Errors of the application layer.
 #[derive(Debug, thiserror::Error)]
@@ -23,6 +24,26 @@ pub enum AppError {
         #[source]
         source: std::io::Error,
     },
+    /// A file could not be read.
+    #[error("cannot read `{path}`: {source}")]
+    Read {
+        /// The path.
+        path: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A theta file is malformed.
+    #[error("invalid theta file `{path}`: {reason}")]
+    Theta {
+        /// The path.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The MPC layer rejected the data.
+    #[error(transparent)]
+    Mpc(#[from] mpc::MpcError),
     /// A command-line value is out of its domain.
     #[error("invalid argument `{argument}`: {reason}")]
     Argument {

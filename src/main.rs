@@ -1,21 +1,48 @@
 //! `rl-rnmpc`: the command-line front end of the application layer.
 //!
-//! Subcommands:
-//! * `simulate`: a closed-loop run of the real plant on the figure-eight under the
-//!   hand-written Kanayama tracking law (no MPC), with per-lap cost, violations and
-//!   clearance, and optionally the trajectory as CSV.
+//! * `simulate`: the plant in closed loop under the hand-written Kanayama law;
+//! * `solve`: one `V(s)` or `Q(s, a)` of the robust or nominal NMPC with its gradient in
+//!   `theta` and optionally a Hessian, as JSON.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use rl_rnmpc::AppError;
 use rl_rnmpc::simulate::{SimulateOptions, simulate};
+use rl_rnmpc::solve::{HessianKind, SolveOptions, solve};
+use rnmpc_ocp::ocp::Scheme;
+use wmr_sim::scenario::Margin;
 
 #[derive(Debug, Parser)]
 #[command(name = "rl-rnmpc", version, about = "RL-tuned approximate robust NMPC")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum SchemeArg {
+    /// The approximate robust NMPC.
+    Rnmpc,
+    /// The nominal NMPC (no covariance, no margins).
+    Nominal,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum MarginArg {
+    /// m(sigma) = sqrt(2 sigma).
+    Paper,
+    /// m(sigma) = sigma.
+    Radius,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum HessianArg {
+    /// The exact total second derivative.
+    Exact,
+    /// The paper's d2L/dtheta2.
+    Paper,
 }
 
 #[derive(Debug, Subcommand)]
@@ -35,11 +62,71 @@ enum Command {
         #[arg(long)]
         csv: Option<PathBuf>,
     },
+    /// Solve V(s) (or Q(s, a) with --action) once and print value, input and gradient.
+    Solve {
+        /// Scenario file (RON).
+        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
+        scenario: PathBuf,
+        /// State PX,PY,PSI.
+        #[arg(long, value_parser = parse_triple, allow_hyphen_values = true)]
+        state: [f64; 3],
+        /// Reference index of the first stage.
+        #[arg(long)]
+        k0: usize,
+        /// theta as RON: a sequence of the canonical entries, or the structured form.
+        #[arg(long)]
+        theta: Option<PathBuf>,
+        /// The action V,OMEGA of Q(s, a).
+        #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+        action: Option<[f64; 2]>,
+        /// The scheme.
+        #[arg(long, value_enum, default_value = "rnmpc")]
+        scheme: SchemeArg,
+        /// Margin function (default: the scenario's).
+        #[arg(long, value_enum)]
+        margin: Option<MarginArg>,
+        /// Also report this Hessian of the value in theta.
+        #[arg(long, value_enum)]
+        hessian: Option<HessianArg>,
+        /// Print JSON (the only output format).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let result = match cli.command {
+fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        return Err(format!(
+            "expected {N} comma-separated numbers, got {}",
+            parts.len()
+        ));
+    }
+    let mut out = [0.0f64; N];
+    for (o, p) in out.iter_mut().zip(parts) {
+        *o = p
+            .parse()
+            .map_err(|e| format!("`{p}` is not a number: {e}"))?;
+        if !o.is_finite() {
+            return Err(format!("`{p}` is not finite"));
+        }
+    }
+    Ok(out)
+}
+
+fn parse_triple(text: &str) -> Result<[f64; 3], String> {
+    parse_numbers::<3>(text)
+}
+
+fn parse_pair(text: &str) -> Result<[f64; 2], String> {
+    parse_numbers::<2>(text)
+}
+
+/// Exit code of a `solve` whose NLP did not converge (the JSON is still printed).
+const EXIT_NOT_CONVERGED: u8 = 3;
+
+fn run(command: Command) -> Result<(String, bool), AppError> {
+    match command {
         Command::Simulate {
             scenario,
             laps,
@@ -51,10 +138,61 @@ fn main() -> ExitCode {
             seed,
             csv,
         })
-        .map(|report| print!("{report}")),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
+        .map(|text| (text, true)),
+        Command::Solve {
+            scenario,
+            state,
+            k0,
+            theta,
+            action,
+            scheme,
+            margin,
+            hessian,
+            json: _,
+        } => {
+            let report = solve(&SolveOptions {
+                scenario,
+                state,
+                k0,
+                theta,
+                action,
+                scheme: match scheme {
+                    SchemeArg::Rnmpc => Scheme::Robust,
+                    SchemeArg::Nominal => Scheme::Nominal,
+                },
+                margin: margin.map(|m| match m {
+                    MarginArg::Paper => Margin::Paper,
+                    MarginArg::Radius => Margin::Radius,
+                }),
+                hessian: hessian.map(|h| match h {
+                    HessianArg::Exact => HessianKind::Exact,
+                    HessianArg::Paper => HessianKind::Paper,
+                }),
+            })?;
+            let mut text = serde_json::to_string(&report).map_err(|e| AppError::Argument {
+                argument: "--json".into(),
+                reason: e.to_string(),
+            })?;
+            text.push('\n');
+            Ok((
+                text,
+                report.status == "Solved" || report.status == "SolvedToAcceptableLevel",
+            ))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok((out, converged)) => {
+            print!("{out}");
+            if converged {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_NOT_CONVERGED)
+            }
+        }
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

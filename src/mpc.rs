@@ -295,6 +295,54 @@ impl MpcController {
         solve_workspace(w, k0, warm, sensitivities)
     }
 
+    /// A one-off solve of `V(s)` (or `Q(s, a)` with `action`) at reference index `k0`,
+    /// with the fallback ladder a failed cold start needs: (1) a cold start; (2) if that
+    /// fails, warm-started solves along the reference from `k0 - 10` to `k0 - 1` (the
+    /// way a closed loop reaches `k0`), then a warm solve at `(s, k0)`. `Q` is warm-started
+    /// from the `V` solution at the same `(s, k0)`.
+    ///
+    /// # Errors
+    /// [`MpcError`] for bad data. A solve that fails on every rung is returned with its
+    /// status.
+    pub fn evaluate_one_off(
+        &mut self,
+        state: &[f64; 3],
+        k0: usize,
+        action: Option<&[f64; 2]>,
+        sensitivities: Option<SensitivityOptions>,
+    ) -> Result<Evaluation, MpcError> {
+        let v_sens = if action.is_none() {
+            sensitivities
+        } else {
+            None
+        };
+        let mut v = self.evaluate_v(state, k0, Start::Cold, v_sens)?;
+        if !v.status.is_success() {
+            let mut attempts = (v.iterations, v.solve_time);
+            for k in k0.saturating_sub(10)..k0 {
+                let state_k = self.reference.state(k);
+                let e = self.evaluate_v(&state_k, k, Start::Warm, None)?;
+                attempts.0 += e.iterations;
+                attempts.1 += e.solve_time;
+            }
+            v = self.evaluate_v(state, k0, Start::Warm, v_sens)?;
+            v.iterations += attempts.0;
+            v.solve_time += attempts.1;
+        }
+        match action {
+            None => Ok(v),
+            Some(a) => {
+                let mut q = self.evaluate_q(state, k0, a, Start::Warm, sensitivities)?;
+                if !q.status.is_success() {
+                    q = self.evaluate_q(state, k0, a, Start::Cold, sensitivities)?;
+                }
+                q.iterations += v.iterations;
+                q.solve_time += v.solve_time;
+                Ok(q)
+            }
+        }
+    }
+
     /// Outcome counts of the `V` solves.
     pub fn policy_counts(&self) -> &StatusCounts {
         &self.policy.counts

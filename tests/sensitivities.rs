@@ -7,9 +7,13 @@ use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::SensitivityOptions;
 use wmr_sim::Scenario;
 
+/// A fixed final barrier (`mu_target`): the solution is then a smooth function of
+/// `theta`, its implicit-function derivatives are exact, and finite differences of
+/// re-solved problems are limited by the solve tolerance only.
 fn tight() -> Settings {
     Settings {
-        tol: 1e-11,
+        tol: 1e-10,
+        mu_target: 1e-7,
         ..Settings::default()
     }
 }
@@ -25,12 +29,25 @@ struct Case {
 fn eval(c: &mut MpcController, case: &Case, theta: &[f64], sens: bool) -> Evaluation {
     c.set_theta(theta).unwrap();
     let opts = sens.then(SensitivityOptions::default);
+    // Warm: from the previous solve at the same (s, k0) (the base case or a neighbouring
+    // theta), as in closed loop.
+    if case.action.is_some() {
+        let v = c
+            .evaluate_v(&case.state, case.k0, Start::Warm, None)
+            .unwrap();
+        assert!(
+            v.status.is_success(),
+            "{}: V before Q: {:?}",
+            case.name,
+            v.status
+        );
+    }
     let e = match case.action {
         None => c
-            .evaluate_v(&case.state, case.k0, Start::Cold, opts)
+            .evaluate_v(&case.state, case.k0, Start::Warm, opts)
             .unwrap(),
         Some(a) => c
-            .evaluate_q(&case.state, case.k0, &a, Start::Cold, opts)
+            .evaluate_q(&case.state, case.k0, &a, Start::Warm, opts)
             .unwrap(),
     };
     assert!(e.status.is_success(), "{}: {:?}", case.name, e.status);
@@ -42,6 +59,20 @@ fn report(
     scenario: &Scenario,
 ) -> (Vec<(usize, usize)>, rnmpc_sens::SensitivityResult) {
     let mut c = MpcController::new(scenario, Scheme::Robust, &tight()).unwrap();
+    // Reach the case as a closed loop would: warm-started solves along the reference.
+    c.set_theta(&case.theta).unwrap();
+    let reference = scenario.figure_eight();
+    for k in case.k0.saturating_sub(10)..case.k0 {
+        let e = c
+            .evaluate_v(&reference.state(k), k, Start::Warm, None)
+            .unwrap();
+        assert!(
+            e.status.is_success(),
+            "{}: priming solve at {k}: {:?}",
+            case.name,
+            e.status
+        );
+    }
     let base = eval(&mut c, case, &case.theta, true);
     let s = base
         .sensitivities
@@ -71,7 +102,14 @@ fn report(
         for j in 0..2 {
             let fd_pi = (ep.u0[j] - em.u0[j]) / (2.0 * h);
             let an = s.dx_dtheta[(u0 + j) * p + i];
-            worst_pi = worst_pi.max((fd_pi - an).abs() / (1.0 + an.abs()));
+            let e = (fd_pi - an).abs() / (1.0 + an.abs());
+            if e > 1e-6 {
+                eprintln!(
+                    "{}: dpi[{j}]/dtheta[{i}] sens {an} fd {fd_pi} (u0 {:?})",
+                    case.name, base.u0
+                );
+            }
+            worst_pi = worst_pi.max(e);
         }
         let (gp, gm) = (
             &ep.sensitivities.as_ref().unwrap().gradient,

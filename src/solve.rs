@@ -1,0 +1,179 @@
+//! `rl-rnmpc solve`: one `V(s)` or `Q(s, a)` of the robust (or nominal) NMPC, with its
+//! gradient in `theta` and, on request, a Hessian, printed as one JSON object.
+//!
+//! The defaults solve tightly (`tol = 1e-10`, barrier driven to zero: the value is good
+//! to about 1e-8 relative). `theta` is read from a RON file holding either the plain
+//! sequence of the canonical entries or the structured form the learner writes
+//! (`ThetaSpec`); without `--theta` the scenario's is used.
+
+use std::path::PathBuf;
+
+use rnmpc_ocp::nlp::Settings;
+use rnmpc_ocp::ocp::Scheme;
+use rnmpc_sens::SensitivityOptions;
+use serde::Serialize;
+use wmr_sim::Scenario;
+use wmr_sim::scenario::{Margin, ThetaSpec};
+
+use crate::AppError;
+use crate::mpc::{MpcController, closed_loop_settings};
+
+/// Which Hessian of the value to report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HessianKind {
+    /// The exact total second derivative, through `dz*/dtheta`.
+    Exact,
+    /// The paper's `d2L/dtheta2` at the primal-dual solution.
+    Paper,
+}
+
+/// Options of `rl-rnmpc solve`.
+#[derive(Debug, Clone)]
+pub struct SolveOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// State `(px, py, psi)`.
+    pub state: [f64; 3],
+    /// Reference index of the first stage.
+    pub k0: usize,
+    /// `theta` file (RON), or the scenario's.
+    pub theta: Option<PathBuf>,
+    /// The action of `Q(s, a)`; `V(s)` without it.
+    pub action: Option<[f64; 2]>,
+    /// Robust or nominal.
+    pub scheme: Scheme,
+    /// Margin override.
+    pub margin: Option<Margin>,
+    /// Requested Hessian.
+    pub hessian: Option<HessianKind>,
+}
+
+/// The JSON output.
+#[derive(Debug, Clone, Serialize)]
+pub struct SolveReport {
+    /// Solver status (IPOPT-like name).
+    pub status: String,
+    /// `V(s)` or `Q(s, a)`.
+    pub value: f64,
+    /// `u_0*`.
+    pub u0: [f64; 2],
+    /// Solver iterations (all attempts).
+    pub iterations: usize,
+    /// Wall time of the solves [s].
+    pub solve_time_s: f64,
+    /// `dV/dtheta` in canonical order.
+    pub gradient: Vec<f64>,
+    /// The requested Hessian, row-major rows, canonical order.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hessian: Option<Vec<Vec<f64>>>,
+    /// Which Hessian.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hessian_kind: Option<&'static str>,
+    /// Names of the theta entries, in order.
+    pub theta_names: Vec<String>,
+}
+
+/// Reads `theta` from RON: a plain sequence of numbers or a structured `ThetaSpec`.
+///
+/// # Errors
+/// [`AppError::Theta`] naming the file, with RON's position, or a wrong length.
+pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, AppError> {
+    let text = std::fs::read_to_string(path).map_err(|source| AppError::Read {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let theta = match ron::from_str::<Vec<f64>>(&text) {
+        Ok(v) => v,
+        Err(plain) => match ron::from_str::<ThetaSpec>(&text) {
+            Ok(spec) => spec.to_canonical(),
+            Err(structured) => {
+                return Err(AppError::Theta {
+                    path: path.display().to_string(),
+                    reason: format!(
+                        "neither a sequence of numbers ({plain}) nor a structured theta \
+                         ({}:{}: {})",
+                        structured.span.start.line, structured.span.start.col, structured.code
+                    ),
+                });
+            }
+        },
+    };
+    let want = ThetaSpec::canonical_len(horizon);
+    if theta.len() != want {
+        return Err(AppError::Theta {
+            path: path.display().to_string(),
+            reason: format!(
+                "has {} entries; horizon {horizon} needs {want}",
+                theta.len()
+            ),
+        });
+    }
+    Ok(theta)
+}
+
+/// Runs the solve.
+///
+/// # Errors
+/// [`AppError`] for a bad scenario, theta file, state or action.
+pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
+    let mut scenario = Scenario::load(&options.scenario)?;
+    if let Some(m) = options.margin {
+        scenario.robust.margin = m;
+    }
+    if options.state.iter().any(|v| !v.is_finite()) {
+        return Err(AppError::Argument {
+            argument: "--state".into(),
+            reason: "entries must be finite".into(),
+        });
+    }
+    let theta = match &options.theta {
+        Some(path) => read_theta(path, scenario.horizon)?,
+        None => scenario.theta.to_canonical(),
+    };
+    let settings = Settings {
+        tol: 1e-10,
+        ..closed_loop_settings()
+    };
+    let mut controller = MpcController::new(&scenario, options.scheme, &settings)?;
+    controller.set_theta(&theta)?;
+    let sens = SensitivityOptions {
+        primal_dual: options.hessian == Some(HessianKind::Exact),
+        exact_hessian: options.hessian == Some(HessianKind::Exact),
+    };
+    let e = controller.evaluate_one_off(
+        &options.state,
+        options.k0,
+        options.action.as_ref(),
+        Some(sens),
+    )?;
+    let names = controller.ocp().layout().theta;
+    let p = names.len();
+    let (gradient, hessian) = match &e.sensitivities {
+        Some(s) => {
+            let h = match options.hessian {
+                Some(HessianKind::Exact) => Some(&s.exact_hessian),
+                Some(HessianKind::Paper) => Some(&s.paper_hessian),
+                None => None,
+            };
+            (
+                s.gradient.clone(),
+                h.map(|h| h.chunks(p).map(<[f64]>::to_vec).collect()),
+            )
+        }
+        None => (vec![f64::NAN; p], None),
+    };
+    Ok(SolveReport {
+        status: format!("{:?}", e.status),
+        value: e.value,
+        u0: e.u0,
+        iterations: e.iterations,
+        solve_time_s: e.solve_time,
+        gradient,
+        hessian,
+        hessian_kind: options.hessian.map(|h| match h {
+            HessianKind::Exact => "exact",
+            HessianKind::Paper => "paper",
+        }),
+        theta_names: (0..p).map(|i| names.name(i)).collect(),
+    })
+}
