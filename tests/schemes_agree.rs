@@ -46,8 +46,10 @@ fn two_cold_starts_reach_the_same_optimum() {
             })
             .collect();
         let inputs: Vec<f64> = (0..n).flat_map(|_| [v, 0.0]).collect();
-        let mut warm = WarmStart::default();
-        warm.x = vec![0.0; ocp.num_variables()];
+        let mut warm = WarmStart {
+            x: vec![0.0; ocp.num_variables()],
+            ..Default::default()
+        };
         ocp.guess_from_trajectory(&states, &inputs, &mut warm.x);
         let b = solver.solve(&mut ocp, Some(&warm)).unwrap().clone();
         assert!(b.status.is_success(), "k0 {k0}: {:?}", b.status);

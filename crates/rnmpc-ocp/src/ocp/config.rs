@@ -263,9 +263,9 @@ mod tests {
 
     #[test]
     fn coverage_probabilities_of_the_two_margins() {
-        // Radius margin: P(chi2_3 <= 2.65^2) = 0.9312 (the paper's "about 93 %").
+        // Radius margin: P(chi2_3 <= 2.65^2) = 0.9288 (the paper's "about 93 %").
         let p = Margin::Radius.coverage_probability(2.65, 3);
-        assert!((p - 0.931_2).abs() < 5e-4, "{p}");
+        assert!((p - 0.928_8).abs() < 5e-4, "{p}");
         // Paper margin: P(chi2_3 <= 5.3) = 0.8489.
         let p = Margin::Paper.coverage_probability(2.65, 3);
         assert!((p - 0.848_9).abs() < 5e-4, "{p}");

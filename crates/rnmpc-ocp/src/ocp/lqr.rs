@@ -115,7 +115,7 @@ fn cholesky_solve(n: usize, s: &mut [f64], b: &[f64], m: usize, out: &mut [f64])
         for k in 0..j {
             d -= s[j * n + k] * s[j * n + k];
         }
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();

@@ -789,8 +789,7 @@ where
             input_weights,
             terminal_weights,
         } = &c.config.feedback
-        {
-            if !lqr_gains(
+            && !lqr_gains(
                 &c.model.dynamics,
                 n,
                 x_ref,
@@ -799,12 +798,12 @@ where
                 input_weights,
                 terminal_weights,
                 &mut c.gains,
-            ) {
-                return Err(OcpError::InvalidData {
-                    what: "x_ref",
-                    reason: "the LQR recursion lost positive definiteness".into(),
-                });
-            }
+            )
+        {
+            return Err(OcpError::InvalidData {
+                what: "x_ref",
+                reason: "the LQR recursion lost positive definiteness".into(),
+            });
         }
         let nz = nx + nu;
         let (mut g, mut h) = (vec![0.0; nz], vec![0.0; nz * nz]);
