@@ -137,6 +137,7 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
     let mut controller = MpcController::new(&scenario, options.scheme, &settings)?;
     controller.set_theta(&theta)?;
     let sens = SensitivityOptions {
+        paper_hessian: options.hessian.is_some(),
         primal_dual: options.hessian == Some(HessianKind::Exact),
         exact_hessian: options.hessian == Some(HessianKind::Exact),
     };

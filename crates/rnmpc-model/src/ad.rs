@@ -108,6 +108,38 @@ pub fn jacobian<S: Scalar, F: VectorFunction + ?Sized>(
     }
 }
 
+/// Like [`jacobian`], but only the columns `j` with `columns(j)` true are evaluated (one
+/// pass each); the others are set to zero. `value` is written only if some column is
+/// evaluated.
+pub fn jacobian_masked<S: Scalar, F: VectorFunction + ?Sized>(
+    f: &F,
+    z: &[S],
+    value: &mut [S],
+    jac: &mut [S],
+    columns: impl Fn(usize) -> bool,
+) {
+    let n = f.input_dim();
+    let m = f.output_dim();
+    let zero = Dual::from_re(S::cst(0.0));
+    let mut zd: Buf<Dual<S>> = z.iter().map(|&v| Dual::from_re(v)).collect();
+    let mut out: Buf<Dual<S>> = SmallVec::from_elem(zero, m);
+    for j in 0..n {
+        if !columns(j) {
+            for i in 0..m {
+                jac[i * n + j] = S::cst(0.0);
+            }
+            continue;
+        }
+        zd[j].eps = S::cst(1.0);
+        f.eval(&zd, &mut out);
+        zd[j].eps = S::cst(0.0);
+        for i in 0..m {
+            jac[i * n + j] = out[i].eps;
+            value[i] = out[i].re;
+        }
+    }
+}
+
 /// Gradient of `phi` at `z` into `grad` (length `n`); returns `phi(z)`.
 pub fn gradient<S: Scalar, F: ScalarFunction + ?Sized>(f: &F, z: &[S], grad: &mut [S]) -> S {
     let n = f.input_dim();

@@ -32,18 +32,31 @@ pub trait ParametricNlp: Nlp {
     fn parameter_derivatives(&self, x: &[f64], lambda: &[f64], out: &mut ParameterDerivatives);
 }
 
-/// What to compute.
+/// What to compute (`dV/dtheta` always).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SensitivityOptions {
+    /// The paper's Hessian `d2L/dtheta2`.
+    pub paper_hessian: bool,
     /// The primal-dual sensitivity `dz*/dtheta` (needed for the exact Hessian).
     pub primal_dual: bool,
-    /// The exact Hessian `d2V/dtheta2` (implies `primal_dual`).
+    /// The exact Hessian `d2V/dtheta2` (implies `primal_dual` and `paper_hessian`).
     pub exact_hessian: bool,
 }
 
+impl SensitivityOptions {
+    /// The gradient only (the cheapest: first derivatives of the stage functions).
+    pub const GRADIENT: Self = Self {
+        paper_hessian: false,
+        primal_dual: false,
+        exact_hessian: false,
+    };
+}
+
 impl Default for SensitivityOptions {
+    /// Everything.
     fn default() -> Self {
         Self {
+            paper_hessian: true,
             primal_dual: true,
             exact_hessian: true,
         }
@@ -57,7 +70,7 @@ pub struct SensitivityResult {
     pub value: f64,
     /// `dV/dtheta` (length `p`).
     pub gradient: Vec<f64>,
-    /// The paper's Hessian `d2L/dtheta2`, row-major `p x p`.
+    /// The paper's Hessian `d2L/dtheta2`, row-major `p x p` (empty unless requested).
     pub paper_hessian: Vec<f64>,
     /// The exact Hessian `d2V/dtheta2`, row-major `p x p` (empty unless requested).
     pub exact_hessian: Vec<f64>,
@@ -131,10 +144,15 @@ pub fn compute<P: ParametricNlp + ?Sized>(
         ..Default::default()
     };
     if !want_dz {
-        let mut d = ParameterDerivatives::default();
-        problem.parameter_derivatives(&x, &lambda, &mut d);
-        result.gradient = d.gradient;
-        result.paper_hessian = d.hessian;
+        if options.paper_hessian {
+            let mut d = ParameterDerivatives::default();
+            problem.parameter_derivatives(&x, &lambda, &mut d);
+            result.gradient = d.gradient;
+            result.paper_hessian = d.hessian;
+        } else {
+            result.gradient = vec![0.0; p];
+            problem.parameter_gradient(&x, &lambda, &mut result.gradient);
+        }
         return Ok(result);
     }
     let mut d = ParameterDerivatives::default();

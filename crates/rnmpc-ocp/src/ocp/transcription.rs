@@ -33,6 +33,7 @@
 
 use rnmpc_model::ad::{
     ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, hessian_masked, jacobian,
+    jacobian_masked,
 };
 use rnmpc_model::covariance::{packed_index, packed_len, propagate_covariance};
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
@@ -90,6 +91,10 @@ struct StagePattern {
     obstacle_mask: Vec<bool>,
     /// Lower-triangle pairs `(a, b)`, `a >= b`, of the union of both masks.
     hess_pairs: Vec<(usize, usize)>,
+    /// `(nz + np)^2` mask of the Hessian of the whole stage Lagrangian in `(z_k, p_k)`.
+    param_hessian_mask: Vec<bool>,
+    /// Which inputs of `(z_k, p_k)` the stage's rows depend on.
+    param_columns: Vec<bool>,
 }
 
 /// SplitMix64, for the sparsity probe's random points.
@@ -654,6 +659,50 @@ where
                 hessian(&obstacles, z.as_slice(), &mut g, &mut h);
                 mark(&mut obstacle_mask, &h);
             }
+            // In (z_k, p_k): the whole Lagrangian's Hessian and the rows' columns.
+            let np = p.len();
+            let dim = nz + np;
+            let mut param_hessian_mask = vec![false; dim * dim];
+            let mut param_columns = vec![false; dim];
+            let (mut gp, mut hp, mut jp) =
+                (vec![0.0; dim], vec![0.0; dim * dim], vec![0.0; m * dim]);
+            for _trial in 0..3 {
+                let mut zp: Vec<f64> = (0..nz).map(|_| rng.next()).collect();
+                if c.layout.variables[k].has_sigma {
+                    let (nx, start) = (c.layout.nx, nz - c.layout.ns);
+                    for i in 0..nx {
+                        zp[start + packed_index(nx, i, i)] = 2.0 + 0.5 * rng.next();
+                        for j in i + 1..nx {
+                            zp[start + packed_index(nx, i, j)] *= 0.3;
+                        }
+                    }
+                }
+                let pr: Vec<f64> = (0..np).map(|_| 1.5 + 0.5 * rng.next()).collect();
+                zp.extend_from_slice(&pr);
+                let w: Vec<f64> = (0..m).map(|_| rng.next()).collect();
+                let lag = StageEval {
+                    core: c,
+                    k,
+                    params: &pr,
+                    with_params: true,
+                    kind: Kind::Lagrangian {
+                        obj_factor: 1.0,
+                        weights: &w,
+                    },
+                };
+                hessian(&lag, zp.as_slice(), &mut gp, &mut hp);
+                mark(&mut param_hessian_mask, &hp);
+                let rows_f = StageEval {
+                    kind: Kind::Rows,
+                    ..lag
+                };
+                jacobian(&rows_f, zp.as_slice(), &mut rows, &mut jp);
+                for r in 0..m {
+                    for a in 0..dim {
+                        param_columns[a] |= jp[r * dim + a] != 0.0;
+                    }
+                }
+            }
             let row_cols = (0..m)
                 .map(|r| (0..nz).filter(|&a| jac_mask[r * nz + a]).collect())
                 .collect();
@@ -666,6 +715,8 @@ where
                 model_mask,
                 obstacle_mask,
                 hess_pairs,
+                param_hessian_mask,
+                param_columns,
             });
         }
         let c = &mut self.core;
@@ -1103,14 +1154,23 @@ where
         let (mut h, mut jac) = (Vec::new(), Vec::new());
         if second_order {
             h = vec![0.0; dim * dim];
-            hessian(&f, zp.as_slice(), &mut g, &mut h);
+            let pat = &c.patterns[k];
+            // Only the blocks with a parameter (L_z,theta and L_theta,theta) are needed.
+            hessian_masked(&f, zp.as_slice(), &mut g, &mut h, |i, j| {
+                j >= nz && pat.param_hessian_mask[i * dim + j]
+            });
+            // The masked Hessian skips the diagonal of inputs that enter linearly (M,
+            // Lambda): the gradient takes its own passes.
+            gradient(&f, zp.as_slice(), &mut g);
             let rows_f = StageEval {
                 kind: Kind::Rows,
                 ..f
             };
             let mut v = vec![0.0; rows_len];
             jac = vec![0.0; rows_len * dim];
-            jacobian(&rows_f, zp.as_slice(), &mut v, &mut jac);
+            jacobian_masked(&rows_f, zp.as_slice(), &mut v, &mut jac, |j| {
+                pat.param_columns[j]
+            });
         } else {
             gradient(&f, zp.as_slice(), &mut g);
         }
