@@ -6,7 +6,11 @@
 //!
 //! with `g_i = grad Q(s_i, a_i)`, `H_i` a Hessian of `Q` in `theta` (exact or
 //! approximate), and `grad delta_i = gamma grad V(s_{i+1}) - g_i`. `A` is stored dense,
-//! row-major, `p x p` for `p` parameters; it is not symmetric in general.
+//! row-major, `p x p` for `p` parameters; it is not symmetric in general. `A` is the
+//! Jacobian of `theta -> mean(delta_i g_i)`, so `-A^-1 b` is a Newton step on the
+//! projected Bellman equation `mean(delta_i g_i) = 0`.
+
+use crate::error::{LstdqError, check_finite, check_len};
 
 /// One transition's contribution, borrowed from the approximator's outputs.
 #[derive(Debug, Clone, Copy)]
@@ -62,16 +66,28 @@ impl BatchStatistics {
         self.count == 0
     }
 
-    /// Adds one transition.
+    /// Number of parameters `p`.
+    pub fn num_parameters(&self) -> usize {
+        self.p
+    }
+
+    /// Adds one transition. Sums are accumulated in the order of the calls, so the same
+    /// sequence of transitions gives the same `A` and `b` bit for bit.
     ///
-    /// # Panics
-    /// If a slice has the wrong length (a programming error of the caller).
-    pub fn add(&mut self, t: &TransitionTerms<'_>) {
+    /// # Errors
+    /// [`LstdqError::DimensionMismatch`] if a slice has the wrong length,
+    /// [`LstdqError::NonFinite`] if a term is not finite; the statistics are unchanged.
+    pub fn add(&mut self, t: &TransitionTerms<'_>) -> Result<(), LstdqError> {
         let p = self.p;
-        assert!(
-            t.grad_q.len() == p && t.grad_v_next.len() == p && t.hess_q.len() == p * p,
-            "transition terms must have {p} parameters"
-        );
+        check_len("grad_q", t.grad_q, p)?;
+        check_len("grad_v_next", t.grad_v_next, p)?;
+        check_len("hess_q", t.hess_q, p * p)?;
+        if !t.td_error.is_finite() {
+            return Err(LstdqError::NonFinite { what: "td_error" });
+        }
+        check_finite("grad_q", t.grad_q)?;
+        check_finite("grad_v_next", t.grad_v_next)?;
+        check_finite("hess_q", t.hess_q)?;
         let delta = t.td_error;
         for i in 0..p {
             let gi = t.grad_q[i];
@@ -85,6 +101,16 @@ impl BatchStatistics {
         self.td_sum += delta;
         self.td_sq_sum += delta * delta;
         self.count += 1;
+        Ok(())
+    }
+
+    /// Empties the statistics (keeps `p` and `gamma`).
+    pub fn clear(&mut self) {
+        self.count = 0;
+        self.a_sum.iter_mut().for_each(|x| *x = 0.0);
+        self.b_sum.iter_mut().for_each(|x| *x = 0.0);
+        self.td_sum = 0.0;
+        self.td_sq_sum = 0.0;
     }
 
     /// `A` (row-major), or `None` for an empty batch.
@@ -125,13 +151,15 @@ mod tests {
             grad_q: &[1.0, 0.0],
             hess_q: &[1.0, 0.0, 0.0, 3.0],
             grad_v_next: &[0.0, 2.0],
-        });
+        })
+        .unwrap();
         s.add(&TransitionTerms {
             td_error: -1.0,
             grad_q: &[0.0, 1.0],
             hess_q: &[0.0, 1.0, 1.0, 0.0],
             grad_v_next: &[4.0, 0.0],
-        });
+        })
+        .unwrap();
         // grad delta_1 = (-1, 1), grad delta_2 = (2, -1).
         // A_1 = 2 [[1,0],[0,3]] + [1,0]'[-1,1] = [[1, 1], [0, 6]]
         // A_2 = -[[0,1],[1,0]] + [0,1]'[2,-1] = [[0, -1], [1, -1]]
@@ -140,5 +168,22 @@ mod tests {
         assert_eq!(s.mean_td_error(), Some(0.5));
         assert!((s.rms_td_error().unwrap() - 2.5f64.sqrt()).abs() < 1e-15);
         assert_eq!(td_error(1.0, 0.9, 2.0, 0.5), 1.0 + 1.8 - 0.5);
+        let bad = TransitionTerms {
+            td_error: 1.0,
+            grad_q: &[1.0],
+            hess_q: &[0.0; 4],
+            grad_v_next: &[0.0; 2],
+        };
+        assert!(s.add(&bad).is_err());
+        let nan = TransitionTerms {
+            td_error: f64::NAN,
+            grad_q: &[1.0, 0.0],
+            hess_q: &[0.0; 4],
+            grad_v_next: &[0.0; 2],
+        };
+        assert!(s.add(&nan).is_err());
+        assert_eq!(s.len(), 2);
+        s.clear();
+        assert!(s.is_empty() && s.b().is_none());
     }
 }
