@@ -1,0 +1,89 @@
+//! Benchmarks of the robust NMPC on the robot (issue: robust NMPC and sensitivities):
+//! a cold solve, warm closed-loop solves along a lap of the real plant, the gradient and
+//! the exact Hessian of `V` at `N = 15`, and warm solves for `N = 30, 60`.
+//!
+//! `cargo bench --bench mpc` measures; `cargo test --benches` runs each once (CI).
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rl_rnmpc::closed_loop::run_scheme;
+use rl_rnmpc::mpc::{MpcController, Start, build_ocp, closed_loop_settings};
+use rnmpc_ocp::nlp::Solver;
+use rnmpc_ocp::ocp::Scheme;
+use rnmpc_sens::{SensitivityOptions, compute};
+use wmr_sim::Scenario;
+
+fn scenario(horizon: usize) -> Scenario {
+    let mut s = Scenario::paper().expect("shipped scenario");
+    if horizon != s.horizon {
+        s.horizon = horizon;
+        s.theta.dbar = vec![[0.0; 3]; horizon];
+        s.theta.sigma = vec![s.theta.sigma[0]; horizon];
+    }
+    s
+}
+
+fn cold_solve(c: &mut Criterion) {
+    let s = scenario(15);
+    let mut ctrl = MpcController::new(&s, Scheme::Robust, &closed_loop_settings()).unwrap();
+    c.bench_function("robust N=15 cold solve (start)", |b| {
+        b.iter(|| {
+            let e = ctrl
+                .evaluate_v(&s.initial_state, 0, Start::Cold, None)
+                .unwrap();
+            black_box(e.value)
+        })
+    });
+}
+
+/// Warm solves along the states of a closed-loop lap (step k warm-started from k - 1).
+fn warm_lap(c: &mut Criterion, horizon: usize) {
+    let s = scenario(horizon);
+    let steps = s.reference.lap_steps;
+    let lap = run_scheme(&s, Scheme::Robust, &closed_loop_settings(), steps).unwrap();
+    let states: Vec<[f64; 3]> = lap.run.steps.iter().map(|r| r.state).collect();
+    let mut ctrl = MpcController::new(&s, Scheme::Robust, &closed_loop_settings()).unwrap();
+    ctrl.evaluate_v(&states[0], 0, Start::Cold, None).unwrap();
+    let mut k = 0;
+    c.bench_function(&format!("robust N={horizon} warm closed-loop solve"), |b| {
+        b.iter(|| {
+            // One lap of states, then around again (the wrap-around solve is cold).
+            k = (k + 1) % steps;
+            let e = ctrl.evaluate_v(&states[k], k, Start::Warm, None).unwrap();
+            black_box(e.value)
+        })
+    });
+}
+
+fn sensitivities(c: &mut Criterion) {
+    let s = scenario(15);
+    let mut ocp = build_ocp(&s, Scheme::Robust).unwrap();
+    let r = s.figure_eight();
+    let x_ref: Vec<f64> = (0..=15).flat_map(|k| r.state(k)).collect();
+    let u_ref: Vec<f64> = (0..15).flat_map(|k| r.input(k)).collect();
+    ocp.set_problem(&s.initial_state, &x_ref, &u_ref).unwrap();
+    let mut solver = Solver::new(&ocp, closed_loop_settings()).unwrap();
+    assert!(solver.solve(&mut ocp, None).unwrap().status.is_success());
+    c.bench_function("robust N=15 gradient dV/dtheta", |b| {
+        b.iter(|| black_box(compute(&mut solver, &mut ocp, SensitivityOptions::GRADIENT).unwrap()))
+    });
+    c.bench_function("robust N=15 gradient + exact Hessian", |b| {
+        b.iter(|| black_box(compute(&mut solver, &mut ocp, SensitivityOptions::default()).unwrap()))
+    });
+}
+
+fn benches(c: &mut Criterion) {
+    cold_solve(c);
+    warm_lap(c, 15);
+    sensitivities(c);
+    warm_lap(c, 30);
+    warm_lap(c, 60);
+}
+
+criterion_group! {
+    name = mpc;
+    config = Criterion::default().sample_size(20);
+    targets = benches
+}
+criterion_main!(mpc);
