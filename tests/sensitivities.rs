@@ -79,20 +79,29 @@ fn report(
     scenario: &Scenario,
 ) -> (Vec<(usize, usize)>, rnmpc_sens::SensitivityResult) {
     let mut c = MpcController::new(scenario, Scheme::Robust, &tight()).unwrap();
-    // Reach the case as a closed loop would: warm-started solves along the reference.
+    // Reach the case as a closed loop would: a cold solve some steps back, then
+    // warm-started solves along the reference (cold starts near the obstacles can fail,
+    // docs/ocp.md; start further back when one does).
     c.set_theta(&case.theta).unwrap();
     let reference = scenario.figure_eight();
-    for k in case.k0.saturating_sub(10)..case.k0 {
-        let e = c
-            .evaluate_v(&reference.state(k), k, Start::Warm, None)
-            .unwrap();
-        assert!(
-            e.status.is_success(),
-            "{}: priming solve at {k}: {:?}",
-            case.name,
-            e.status
-        );
-    }
+    let primed = [10, 20, 30, 40].into_iter().any(|back| {
+        (case.k0.saturating_sub(back)..case.k0).all(|k| {
+            let start = if k + back == case.k0 {
+                Start::Cold
+            } else {
+                Start::Warm
+            };
+            c.evaluate_v(&reference.state(k), k, start, None)
+                .unwrap()
+                .status
+                .is_success()
+        })
+    });
+    assert!(
+        primed,
+        "{}: no warm-started path to k0 = {}",
+        case.name, case.k0
+    );
     let base = eval(&mut c, case, &case.theta, true);
     let s = base
         .sensitivities
