@@ -53,7 +53,7 @@ pub(crate) fn cholesky(s: &[f64], n: usize) -> Option<Vec<f64>> {
         for k in 0..j {
             d -= l[j * n + k] * l[j * n + k];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if !d.is_finite() || d <= 0.0 {
             return None;
         }
         let d = d.sqrt();

@@ -172,7 +172,10 @@ impl StepConstraints {
     /// # Errors
     /// An eigensolver failure.
     pub fn is_feasible(&self, theta: &[f64]) -> Result<bool, LstdqError> {
-        if self.min_nonnegative(theta).is_some_and(|m| !(m >= 0.0)) {
+        if self
+            .min_nonnegative(theta)
+            .is_some_and(|m| m.is_nan() || m < 0.0)
+        {
             return Ok(false);
         }
         Ok(self.min_block_eigenvalue(theta)?.is_none_or(|m| m >= 0.0))
@@ -478,12 +481,14 @@ fn solve_sdp(
         cones.push(NonnegativeConeT(c.nonnegative.len()));
     }
     let amat = CscMatrix::new_from_triplets(rhs.len(), n, ri, ci, vals);
-    let mut s = DefaultSettings::<f64>::default();
-    s.verbose = false;
-    s.max_iter = settings.max_iter;
-    s.tol_gap_abs = settings.tol;
-    s.tol_gap_rel = settings.tol;
-    s.tol_feas = settings.tol;
+    let s = DefaultSettings::<f64> {
+        verbose: false,
+        max_iter: settings.max_iter,
+        tol_gap_abs: settings.tol,
+        tol_gap_rel: settings.tol,
+        tol_feas: settings.tol,
+        ..DefaultSettings::default()
+    };
     let Ok(mut solver) = DefaultSolver::new(&pmat, &q, &amat, &rhs, &cones, s) else {
         return Err((SdpStatus::Other, 0));
     };

@@ -55,6 +55,9 @@ pub fn learner(theta0: &[f64], seed: u64, constrained: bool) -> Learner<Quadrati
     Learner::new(q, settings).unwrap()
 }
 
+/// `(s, a, L, s+)` owned.
+pub type OwnedTransition = (Vec<f64>, Vec<f64>, f64, Vec<f64>);
+
 /// Process noise of the test data.
 #[derive(Debug, Clone)]
 pub enum Noise {
@@ -72,7 +75,7 @@ pub fn collect(
     rng: &mut ChaCha20Rng,
     groups: usize,
     noise: &Noise,
-) -> Vec<(Vec<f64>, Vec<f64>, f64, Vec<f64>)> {
+) -> Vec<OwnedTransition> {
     let mut out = Vec::new();
     for _ in 0..groups {
         let x: Vec<f64> = (0..2)
