@@ -68,6 +68,9 @@ pub enum LstdqError {
     /// A dense factorisation failed (non-convergence of an SVD or eigensolver).
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),
+    /// A thread evaluating transitions panicked (a bug of the approximator).
+    #[error("a transition-evaluation thread panicked")]
+    ThreadPanicked,
     /// The approximator rejected the new parameters.
     #[error(transparent)]
     Parameter(#[from] ParameterError),

@@ -30,7 +30,9 @@ use crate::batch::{BatchStatistics, TransitionTerms, td_error};
 use crate::error::{LstdqError, check_finite, check_len};
 use crate::exploration::GaussianExploration;
 use crate::newton::{Conditioning, Regularisation, newton_step};
-use crate::projection::{ProjectionReport, ProjectionSettings, StepConstraints, project_step};
+use crate::projection::{
+    ProjectionOutcome, ProjectionReport, ProjectionSettings, StepConstraints, project_step,
+};
 
 /// One transition `(s, a, L, s+)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -352,6 +354,7 @@ pub struct Learner<A: QApproximator> {
     exploration: GaussianExploration,
     dropped: usize,
     dropped_total: usize,
+    fallbacks_total: usize,
     updates: usize,
     v_cache: Option<(Vec<f64>, Vec<f64>, ValueEvaluation)>,
     log: Option<Box<dyn Write + Send>>,
@@ -405,6 +408,7 @@ impl<A: QApproximator> Learner<A> {
             exploration,
             dropped: 0,
             dropped_total: 0,
+            fallbacks_total: 0,
             updates: 0,
             v_cache: None,
             log: None,
@@ -461,6 +465,11 @@ impl<A: QApproximator> Learner<A> {
     /// Transitions dropped since the start.
     pub fn dropped_total(&self) -> usize {
         self.dropped_total
+    }
+
+    /// Number of updates whose SDP failed and that took a fallback step (scaled or none).
+    pub fn projection_fallbacks(&self) -> usize {
+        self.fallbacks_total
     }
 
     /// Number of updates done.
@@ -649,6 +658,12 @@ impl<A: QApproximator> Learner<A> {
             rms_td_error: rms_td,
             conditioning: newton.conditioning,
         };
+        if matches!(
+            report.projection.outcome,
+            ProjectionOutcome::FallbackScaled { .. } | ProjectionOutcome::FallbackNoStep
+        ) {
+            self.fallbacks_total += 1;
+        }
         self.stats.clear();
         self.dropped = 0;
         self.updates += 1;
