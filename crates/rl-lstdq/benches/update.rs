@@ -14,6 +14,9 @@ use rl_lstdq::{
 
 const P: usize = 75;
 
+/// `(delta, grad Q, H(Q), grad V(s+))`.
+type Terms = (f64, Vec<f64>, Vec<f64>, Vec<f64>);
+
 fn gauss(r: &mut ChaCha20Rng, n: usize) -> Vec<f64> {
     (0..n).map(|_| r.sample::<f64, _>(StandardNormal)).collect()
 }
@@ -27,7 +30,7 @@ fn bench(c: &mut Criterion) {
             .map(|j| (0..71).map(|k| v[k] * basis[k * P + j]).sum())
             .collect()
     };
-    let terms: Vec<(f64, Vec<f64>, Vec<f64>, Vec<f64>)> = (0..100)
+    let terms: Vec<Terms> = (0..100)
         .map(|_| {
             let gq = project(&gauss(&mut r, 71));
             let gv = project(&gauss(&mut r, 71));
