@@ -27,7 +27,9 @@
 //! with `K` a product of `PSDTriangleConeT(k)` (the upper triangle in column-major order,
 //! off-diagonal entries scaled by `sqrt 2`) and one non-negative cone. The constrained
 //! entries of the result are read back from the slack `s`, which the interior-point
-//! method keeps inside the cone, so the projected point is feasible up to rounding.
+//! method keeps inside the cone, so the projected point is feasible up to rounding
+//! (non-negative entries exactly; an entry in both a block and the non-negative set takes
+//! the block's value, clamped at zero).
 //!
 //! If `theta + F` is feasible already (every block's smallest eigenvalue `>= 0`, every
 //! non-negative entry `>= 0`), the SDP is skipped and `d = F` exactly. If the SDP fails,

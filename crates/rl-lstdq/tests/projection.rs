@@ -294,3 +294,30 @@ fn bad_constraints_are_errors() {
     let bad_tol = ProjectionSettings { tol: 0.0, ..s };
     assert!(project_step(&theta, &[0.0; 4], &StepConstraints::none(), &bad_tol).is_err());
 }
+
+#[test]
+fn entries_in_a_block_and_the_nonnegative_set_satisfy_both() {
+    // The off-diagonal entry 1 of the 2x2 block must also be >= 0.
+    let c = StepConstraints {
+        psd_blocks: vec![PsdBlock::contiguous(2, 0)],
+        nonnegative: vec![1],
+    };
+    let mut r = rng(9);
+    for case in 0..100 {
+        let theta = gauss(&mut r, 3);
+        let step = gauss(&mut r, 3);
+        let rep = project_step(&theta, &step, &c, &ProjectionSettings::default()).unwrap();
+        let after: Vec<f64> = theta
+            .iter()
+            .zip(&rep.step_after)
+            .map(|(t, d)| t + d)
+            .collect();
+        assert!(after[1] >= 0.0, "case {case}");
+        let m = c.psd_blocks[0].matrix(&after);
+        let det = m[0] * m[3] - m[1] * m[2];
+        assert!(
+            m[0] >= -1e-12 && m[3] >= -1e-12 && det >= -1e-10,
+            "case {case}: {m:?}"
+        );
+    }
+}
