@@ -43,13 +43,18 @@ fn warm_lap(c: &mut Criterion, horizon: usize) {
     let steps = s.reference.lap_steps;
     let lap = run_scheme(&s, Scheme::Robust, &closed_loop_settings(), steps).unwrap();
     let states: Vec<[f64; 3]> = lap.run.steps.iter().map(|r| r.state).collect();
+    // Long horizons fail from a cold start at the beginning of the lap (docs/ocp.md):
+    // measure from the first step the closed loop solved.
+    let first = lap.iterations.iter().position(|&i| i > 0).unwrap_or(0);
     let mut ctrl = MpcController::new(&s, Scheme::Robust, &closed_loop_settings()).unwrap();
-    ctrl.evaluate_v(&states[0], 0, Start::Cold, None).unwrap();
-    let mut k = 0;
+    ctrl.evaluate_v(&states[first], first, Start::Cold, None)
+        .unwrap();
+    let mut k = first;
     c.bench_function(&format!("robust N={horizon} warm closed-loop solve"), |b| {
         b.iter(|| {
-            // One lap of states, then around again (the wrap-around solve is cold).
-            k = (k + 1) % steps;
+            // The lap's states from `first`, then around again (the wrap-around solve is
+            // cold).
+            k = if k + 1 == steps { first } else { k + 1 };
             let e = ctrl.evaluate_v(&states[k], k, Start::Warm, None).unwrap();
             black_box(e.value)
         })

@@ -4,6 +4,7 @@
 #![deny(missing_docs)]
 
 pub mod closed_loop;
+pub mod closed_loop_cli;
 pub mod mpc;
 pub mod simulate;
 pub mod solve;

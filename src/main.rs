@@ -1,6 +1,7 @@
 //! `rl-rnmpc`: the command-line front end of the application layer.
 //!
 //! * `simulate`: the plant in closed loop under the hand-written Kanayama law;
+//! * `closed-loop`: an NMPC scheme on the real plant, with lap and solver statistics;
 //! * `solve`: one `V(s)` or `Q(s, a)` of the robust or nominal NMPC with its gradient in
 //!   `theta` and optionally a Hessian, as JSON.
 
@@ -9,6 +10,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use rl_rnmpc::AppError;
+use rl_rnmpc::closed_loop_cli::{ClosedLoopOptions, closed_loop};
 use rl_rnmpc::simulate::{SimulateOptions, simulate};
 use rl_rnmpc::solve::{HessianKind, SolveOptions, solve};
 use rnmpc_ocp::ocp::Scheme;
@@ -27,6 +29,15 @@ enum SchemeArg {
     Rnmpc,
     /// The nominal NMPC (no covariance, no margins).
     Nominal,
+}
+
+impl From<SchemeArg> for Scheme {
+    fn from(s: SchemeArg) -> Self {
+        match s {
+            SchemeArg::Rnmpc => Scheme::Robust,
+            SchemeArg::Nominal => Scheme::Nominal,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -55,6 +66,24 @@ enum Command {
         /// Laps to run (default: the scenario's).
         #[arg(long)]
         laps: Option<usize>,
+        /// Seed of the plant's disturbances (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Write the trajectory as CSV to this file.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
+    /// Run an NMPC scheme in closed loop on the real plant.
+    ClosedLoop {
+        /// Scenario file (RON).
+        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
+        scenario: PathBuf,
+        /// The scheme.
+        #[arg(long, value_enum, default_value = "rnmpc")]
+        scheme: SchemeArg,
+        /// Steps (default: one lap).
+        #[arg(long)]
+        steps: Option<usize>,
         /// Seed of the plant's disturbances (default: the scenario's).
         #[arg(long)]
         seed: Option<u64>,
@@ -139,6 +168,20 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             csv,
         })
         .map(|text| (text, true)),
+        Command::ClosedLoop {
+            scenario,
+            scheme,
+            steps,
+            seed,
+            csv,
+        } => closed_loop(&ClosedLoopOptions {
+            scenario,
+            scheme: scheme.into(),
+            steps,
+            seed,
+            csv,
+        })
+        .map(|text| (text, true)),
         Command::Solve {
             scenario,
             state,
@@ -156,10 +199,7 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
                 k0,
                 theta,
                 action,
-                scheme: match scheme {
-                    SchemeArg::Rnmpc => Scheme::Robust,
-                    SchemeArg::Nominal => Scheme::Nominal,
-                },
+                scheme: scheme.into(),
                 margin: margin.map(|m| match m {
                     MarginArg::Paper => Margin::Paper,
                     MarginArg::Radius => Margin::Radius,

@@ -1,0 +1,102 @@
+//! `rl-rnmpc closed-loop`: an NMPC scheme on the real plant, with lap and solver
+//! statistics.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use rnmpc_ocp::ocp::Scheme;
+use wmr_sim::Scenario;
+
+use crate::AppError;
+use crate::closed_loop::run_scheme;
+use crate::mpc::closed_loop_settings;
+use crate::simulate::trajectory_csv;
+
+/// Options of `rl-rnmpc closed-loop`.
+#[derive(Debug, Clone)]
+pub struct ClosedLoopOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// The scheme.
+    pub scheme: Scheme,
+    /// Steps (default: one lap).
+    pub steps: Option<usize>,
+    /// Plant seed override.
+    pub seed: Option<u64>,
+    /// Trajectory CSV output.
+    pub csv: Option<PathBuf>,
+}
+
+/// Percentile `q` in `[0, 1]` of sorted values (nearest rank).
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// Runs the scheme and returns the report.
+///
+/// # Errors
+/// [`AppError`] for a bad scenario or options.
+pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
+    let mut scenario = Scenario::load(&options.scenario)?;
+    if let Some(seed) = options.seed {
+        scenario.seeds.base = seed;
+    }
+    let steps = options.steps.unwrap_or(scenario.reference.lap_steps);
+    if steps == 0 {
+        return Err(AppError::Argument {
+            argument: "--steps".into(),
+            reason: "must be at least 1".into(),
+        });
+    }
+    let r = run_scheme(&scenario, options.scheme, &closed_loop_settings(), steps)?;
+    if let Some(path) = &options.csv {
+        std::fs::write(path, trajectory_csv(&r.run)).map_err(|source| AppError::Write {
+            path: path.display().to_string(),
+            source,
+        })?;
+    }
+    let mut times = r.solve_times.clone();
+    times.sort_by(f64::total_cmp);
+    let mut iters: Vec<f64> = r.iterations.iter().map(|&i| i as f64).collect();
+    iters.sort_by(f64::total_cmp);
+    let mut s = format!(
+        "{:?} NMPC, scenario `{}`, seed {}, {steps} steps\n\
+         lap          J  violating steps  max h   min clearance\n",
+        options.scheme, scenario.name, scenario.seeds.base
+    );
+    for lap in &r.run.laps {
+        let _ = writeln!(
+            s,
+            "{:>3} {:>10.3} {:>16} {:>8.3} {:>14.3}",
+            lap.lap, lap.cost, lap.violation_steps, lap.max_violation, lap.min_clearance
+        );
+    }
+    let st = &r.statuses;
+    let fb = &r.fallbacks;
+    let _ = writeln!(
+        s,
+        "solves: {} ({} solved, {} acceptable, {} failed); inputs: {} warm, {} cold, \
+         {} previous plan, {} reference\n\
+         time per step: median {:.3} ms, p90 {:.3} ms, max {:.3} ms; iterations: median {}, \
+         p90 {}, max {}",
+        st.total(),
+        st.solved,
+        st.acceptable,
+        st.failed,
+        fb.warm,
+        fb.cold,
+        fb.previous_plan,
+        fb.reference_input,
+        percentile(&times, 0.5) * 1e3,
+        percentile(&times, 0.9) * 1e3,
+        percentile(&times, 1.0) * 1e3,
+        percentile(&iters, 0.5),
+        percentile(&iters, 0.9),
+        percentile(&iters, 1.0),
+    );
+    Ok(s)
+}
