@@ -5,6 +5,7 @@
 
 pub mod closed_loop;
 pub mod closed_loop_cli;
+pub mod learn;
 pub mod mpc;
 pub mod simulate;
 pub mod solve;

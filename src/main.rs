@@ -2,6 +2,7 @@
 //!
 //! * `simulate`: the plant in closed loop under the hand-written Kanayama law;
 //! * `closed-loop`: an NMPC scheme on the real plant, with lap and solver statistics;
+//! * `learn`: second-order LSTDQ on the real plant, checkpointing theta;
 //! * `solve`: one `V(s)` or `Q(s, a)` of the robust or nominal NMPC with its gradient in
 //!   `theta` and optionally a Hessian, as JSON.
 
@@ -11,10 +12,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 use rl_rnmpc::AppError;
 use rl_rnmpc::closed_loop_cli::{ClosedLoopOptions, closed_loop};
+use rl_rnmpc::learn::{LearnOptions, learn};
 use rl_rnmpc::simulate::{SimulateOptions, simulate};
 use rl_rnmpc::solve::{HessianKind, SolveOptions, solve};
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::scenario::Margin;
+use wmr_sim::scenario::{HessianChoice, Margin};
 
 #[derive(Debug, Parser)]
 #[command(name = "rl-rnmpc", version, about = "RL-tuned approximate robust NMPC")]
@@ -90,6 +92,34 @@ enum Command {
         /// Write the trajectory as CSV to this file.
         #[arg(long)]
         csv: Option<PathBuf>,
+    },
+    /// Learn theta on the real plant with second-order LSTDQ; writes theta_NNN.ron,
+    /// learning.csv and laps.csv into --out.
+    Learn {
+        /// Scenario file (RON).
+        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
+        scenario: PathBuf,
+        /// Transitions (default: the scenario's, 8000).
+        #[arg(long)]
+        transitions: Option<usize>,
+        /// Hessian of Q in the update (default: the scenario's).
+        #[arg(long, value_enum)]
+        hessian: Option<HessianArg>,
+        /// Seed of the plant and the exploration (default: the scenario's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Step size alpha (default: the scenario's).
+        #[arg(long)]
+        alpha: Option<f64>,
+        /// Start from this theta (e.g. a checkpoint theta_NNN.ron).
+        #[arg(long)]
+        theta: Option<PathBuf>,
+        /// Number of the first update (to continue a checkpoint's numbering).
+        #[arg(long, default_value_t = 0)]
+        first_update: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Solve V(s) (or Q(s, a) with --action) once and print value, input and gradient.
     Solve {
@@ -182,6 +212,43 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             csv,
         })
         .map(|text| (text, true)),
+        Command::Learn {
+            scenario,
+            transitions,
+            hessian,
+            seed,
+            alpha,
+            theta,
+            first_update,
+            out,
+        } => {
+            let summary = learn(&LearnOptions {
+                scenario,
+                transitions,
+                hessian: hessian.map(|h| match h {
+                    HessianArg::Exact => HessianChoice::Exact,
+                    HessianArg::Paper => HessianChoice::Paper,
+                }),
+                seed,
+                step_size: alpha,
+                theta,
+                first_update,
+                out: out.clone(),
+                progress: true,
+            })?;
+            let mut text = format!(
+                "{} updates, {} transitions dropped, {} policy failures; outputs in {}\nlap costs:",
+                summary.updates.len(),
+                summary.dropped,
+                summary.policy_failures,
+                out.display()
+            );
+            for c in &summary.lap_costs {
+                text.push_str(&format!(" {c:.3}"));
+            }
+            text.push('\n');
+            Ok((text, true))
+        }
         Command::Solve {
             scenario,
             state,

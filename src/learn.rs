@@ -1,0 +1,427 @@
+//! The closed-loop learner: second-order LSTDQ (`rl-lstdq`) tuning the robust NMPC's
+//! `theta` on the real plant, as the paper's section 3 and the spec's section 5 describe.
+//!
+//! [`RobotQ`] makes the robust NMPC a [`QApproximator`]: its state is
+//! `(px, py, psi, k)` (the plant's state and the reference index, since the reference
+//! moves), `V(s)` and `pi(s)` come from the policy NLP, `Q(s, a)` from the NLP with `u_0`
+//! fixed, gradients and Hessians (exact through `dz*/dtheta`, or the paper's
+//! `d2L/dtheta2`) from `rnmpc-sens`. A failed solve (after a cold retry) is an
+//! [`EvaluationFailure`]: the learner drops the transition and counts it, and the plant
+//! runs on a fallback action (the previous plan's next input, or the reference input
+//! clipped).
+//!
+//! Every `batch_size` recorded transitions the learner updates `theta`
+//! (`F = -alpha A^+ b`, pseudo-inverse with a relative cut-off, then the SDP projection
+//! that keeps `Lambda` PSD and `sigma >= 0`); after each update [`learn`] writes
+//! `theta_NNN.ron` (structured, readable by `rl-rnmpc solve --theta`) and a row of
+//! `learning.csv`; `laps.csv` holds the closed-loop cost of every lap.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use rl_lstdq::{
+    EvaluationFailure, HessianKind, Learner, LearnerSettings, ParameterError, ProjectionOutcome,
+    PsdBlock, QApproximator, QEvaluation, RecordOutcome, StepConstraints, Transition, UpdateReport,
+    ValueEvaluation,
+};
+use rnmpc_ocp::ocp::Scheme;
+use rnmpc_sens::SensitivityOptions;
+use wmr_sim::Scenario;
+use wmr_sim::laps::LapRecorder;
+use wmr_sim::scenario::{HessianChoice, ThetaSpec};
+
+use crate::AppError;
+use crate::mpc::{Evaluation, MpcController, Start, closed_loop_settings};
+
+/// The robust NMPC as a parameterised Q-function (state `(px, py, psi, k)`).
+#[derive(Debug)]
+pub struct RobotQ {
+    controller: MpcController,
+    theta: Vec<f64>,
+    lower: [f64; 2],
+    upper: [f64; 2],
+    discount: f64,
+    /// `V` and `Q` solves that failed even after a cold retry.
+    pub failed_solves: usize,
+}
+
+impl RobotQ {
+    /// The robust NMPC of the scenario, at the scenario's `theta`.
+    ///
+    /// # Errors
+    /// [`AppError`] if the scenario does not fit the OCP.
+    pub fn new(scenario: &Scenario) -> Result<Self, AppError> {
+        let controller = MpcController::new(scenario, Scheme::Robust, &closed_loop_settings())?;
+        Ok(Self {
+            theta: controller.theta().to_vec(),
+            controller,
+            lower: scenario.input_bounds.lower,
+            upper: scenario.input_bounds.upper,
+            discount: scenario.cost.discount,
+            failed_solves: 0,
+        })
+    }
+
+    /// The controller (for its counters and OCP).
+    pub fn controller(&self) -> &MpcController {
+        &self.controller
+    }
+
+    fn split(state: &[f64]) -> ([f64; 3], usize) {
+        (
+            [state[0], state[1], state[2]],
+            state[3].max(0.0).round() as usize,
+        )
+    }
+
+    fn failure(e: &Evaluation, what: &str) -> EvaluationFailure {
+        match &e.sensitivity_error {
+            Some(s) if e.status.is_success() => {
+                EvaluationFailure::new(format!("{what}: sensitivities: {s}"))
+            }
+            _ => EvaluationFailure::new(format!("{what}: {:?}", e.status)),
+        }
+    }
+}
+
+impl QApproximator for RobotQ {
+    fn num_parameters(&self) -> usize {
+        self.theta.len()
+    }
+
+    fn state_dim(&self) -> usize {
+        4
+    }
+
+    fn action_dim(&self) -> usize {
+        2
+    }
+
+    fn parameters(&self) -> &[f64] {
+        &self.theta
+    }
+
+    fn set_parameters(&mut self, theta: &[f64]) -> Result<(), ParameterError> {
+        self.controller
+            .set_theta(theta)
+            .map_err(|e| ParameterError::Rejected(e.to_string()))?;
+        self.theta.copy_from_slice(theta);
+        Ok(())
+    }
+
+    fn discount(&self) -> f64 {
+        self.discount
+    }
+
+    fn action_lower_bounds(&self) -> &[f64] {
+        &self.lower
+    }
+
+    fn action_upper_bounds(&self) -> &[f64] {
+        &self.upper
+    }
+
+    fn supports_hessian(&self, _kind: HessianKind) -> bool {
+        true
+    }
+
+    fn evaluate_v(&mut self, state: &[f64]) -> Result<ValueEvaluation, EvaluationFailure> {
+        let (s, k) = Self::split(state);
+        let opts = Some(SensitivityOptions::GRADIENT);
+        let mut e = self
+            .controller
+            .evaluate_v(&s, k, Start::Warm, opts)
+            .map_err(|e| EvaluationFailure::new(e.to_string()))?;
+        if !e.status.is_success() {
+            e = self
+                .controller
+                .evaluate_v(&s, k, Start::Cold, opts)
+                .map_err(|e| EvaluationFailure::new(e.to_string()))?;
+        }
+        match e.sensitivities {
+            Some(sens) if e.status.is_success() => Ok(ValueEvaluation {
+                value: e.value,
+                action: e.u0.to_vec(),
+                gradient: sens.gradient,
+            }),
+            _ => {
+                self.failed_solves += 1;
+                Err(Self::failure(&e, "V"))
+            }
+        }
+    }
+
+    fn evaluate_q(
+        &mut self,
+        state: &[f64],
+        action: &[f64],
+        kind: HessianKind,
+    ) -> Result<QEvaluation, EvaluationFailure> {
+        let (s, k) = Self::split(state);
+        let a = [action[0], action[1]];
+        let opts = Some(match kind {
+            HessianKind::Exact => SensitivityOptions::default(),
+            HessianKind::Approximate => SensitivityOptions {
+                paper_hessian: true,
+                ..SensitivityOptions::GRADIENT
+            },
+        });
+        let mut e = self
+            .controller
+            .evaluate_q(&s, k, &a, Start::Warm, opts)
+            .map_err(|e| EvaluationFailure::new(e.to_string()))?;
+        if !e.status.is_success() {
+            e = self
+                .controller
+                .evaluate_q(&s, k, &a, Start::Cold, opts)
+                .map_err(|e| EvaluationFailure::new(e.to_string()))?;
+        }
+        match e.sensitivities {
+            Some(sens) if e.status.is_success() => Ok(QEvaluation {
+                value: e.value,
+                gradient: sens.gradient,
+                hessian: match kind {
+                    HessianKind::Exact => sens.exact_hessian,
+                    HessianKind::Approximate => sens.paper_hessian,
+                },
+            }),
+            _ => {
+                self.failed_solves += 1;
+                Err(Self::failure(&e, "Q"))
+            }
+        }
+    }
+}
+
+/// Options of a learning run.
+#[derive(Debug, Clone)]
+pub struct LearnOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Transitions (default: the scenario's).
+    pub transitions: Option<usize>,
+    /// Hessian override.
+    pub hessian: Option<HessianChoice>,
+    /// Seed override (plant stream 0, exploration stream 1).
+    pub seed: Option<u64>,
+    /// Step size override.
+    pub step_size: Option<f64>,
+    /// Start from this theta (a checkpoint) instead of the scenario's.
+    pub theta: Option<PathBuf>,
+    /// Number of the first update (to continue a checkpoint's numbering).
+    pub first_update: usize,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Progress lines on stderr.
+    pub progress: bool,
+}
+
+/// The summary of a learning run.
+#[derive(Debug, Clone)]
+pub struct LearnSummary {
+    /// The update reports.
+    pub updates: Vec<UpdateReport>,
+    /// Lap costs `J`.
+    pub lap_costs: Vec<f64>,
+    /// Transitions dropped by the learner (failed `V` or `Q`).
+    pub dropped: usize,
+    /// Steps whose policy solve failed (the plant ran on a fallback action).
+    pub policy_failures: usize,
+    /// The final theta.
+    pub theta: Vec<f64>,
+}
+
+/// The step constraints of the robot: `Lambda` (packed at `lambda`) PSD, `sigma >= 0`.
+pub fn robot_constraints(layout: &rnmpc_ocp::ocp::ThetaLayout) -> StepConstraints {
+    StepConstraints {
+        psd_blocks: vec![PsdBlock::contiguous(layout.nd, layout.lambda())],
+        nonnegative: (1..=layout.horizon).map(|k| layout.sigma(k)).collect(),
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), AppError> {
+    std::fs::write(path, text).map_err(|source| AppError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Runs the closed-loop learner and writes its outputs under `options.out`.
+///
+/// # Errors
+/// [`AppError`] for a bad scenario, theta file or output folder; failed solves are not
+/// errors (they are dropped and counted).
+pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
+    let mut scenario = Scenario::load(&options.scenario)?;
+    if let Some(seed) = options.seed {
+        scenario.seeds.base = seed;
+    }
+    let hessian = options.hessian.unwrap_or(scenario.learning.hessian);
+    let steps = options.transitions.unwrap_or(scenario.learning.transitions);
+    let mut approx = RobotQ::new(&scenario)?;
+    if let Some(path) = &options.theta {
+        let theta = crate::solve::read_theta(path, scenario.horizon)?;
+        approx.set_parameters(&theta).map_err(|e| AppError::Theta {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    }
+    let layout = approx.controller().ocp().layout().theta;
+    let settings = LearnerSettings {
+        step_size: options.step_size.unwrap_or(scenario.learning.step_size),
+        hessian: match hessian {
+            HessianChoice::Exact => HessianKind::Exact,
+            HessianChoice::Paper => HessianKind::Approximate,
+        },
+        constraints: robot_constraints(&layout),
+        exploration_std: scenario.learning.exploration_std.to_vec(),
+        seed: scenario.seeds.base,
+        batch_size: scenario.learning.batch_size,
+        ..LearnerSettings::default()
+    };
+    let mut learner = Learner::new(approx, settings).map_err(|e| AppError::Argument {
+        argument: "learning settings".into(),
+        reason: e.to_string(),
+    })?;
+    std::fs::create_dir_all(&options.out).map_err(|source| AppError::Write {
+        path: options.out.display().to_string(),
+        source,
+    })?;
+    let mut csv = String::from(
+        "update,transitions,dropped,mean_td,rms_td,sigma_min,sigma_max,condition,rank,\
+         step_norm,projected_norm,projection",
+    );
+    for i in 0..layout.len() {
+        let _ = write!(csv, ",{}", layout.name(i));
+    }
+    csv.push('\n');
+    let reference = scenario.figure_eight();
+    let baseline = scenario.baseline_cost();
+    let mut plant = scenario.plant();
+    let mut laps = LapRecorder::new(scenario.reference.lap_steps);
+    let mut x = scenario.initial_state;
+    let mut plan: Vec<[f64; 2]> = Vec::new();
+    let (mut updates, mut policy_failures) = (Vec::new(), 0);
+    let learner_error = |e: rl_lstdq::LstdqError| AppError::Argument {
+        argument: "learner".into(),
+        reason: e.to_string(),
+    };
+    for k in 0..steps {
+        let s = [x[0], x[1], x[2], k as f64];
+        let mut a = [0.0; 2];
+        let acted = learner.act(&s, &mut a).map_err(learner_error)?;
+        let ok = acted.is_ok();
+        if ok {
+            let sol = learner.approximator().controller().last_policy_solution();
+            let l = learner.approximator().controller().ocp().layout();
+            plan = (1..l.horizon)
+                .map(|j| {
+                    let u = l.input(&sol.x, j);
+                    [u[0], u[1]]
+                })
+                .collect();
+        } else {
+            policy_failures += 1;
+            a = if plan.is_empty() {
+                let r = reference.input(k);
+                let (lo, hi) = (scenario.input_bounds.lower, scenario.input_bounds.upper);
+                [r[0].clamp(lo[0], hi[0]), r[1].clamp(lo[1], hi[1])]
+            } else {
+                plan.remove(0)
+            };
+        }
+        let cost = baseline.eval(&x, &a, &reference.state(k), &reference.input(k));
+        laps.record(cost, &baseline.constraint_values(&x));
+        let (next, _) = plant.step(&x, &a);
+        if ok {
+            let sn = [next[0], next[1], next[2], (k + 1) as f64];
+            let outcome = learner
+                .record(&Transition {
+                    state: &s,
+                    action: &a,
+                    cost,
+                    next_state: &sn,
+                })
+                .map_err(learner_error)?;
+            if let RecordOutcome::Dropped(reason) = &outcome
+                && options.progress
+            {
+                eprintln!("[learn] step {k}: transition dropped ({reason:?})");
+            }
+        }
+        x = next;
+        if learner.batch_is_full() {
+            let report = learner.update().map_err(learner_error)?;
+            let number = options.first_update + report.update_index;
+            let spec = ThetaSpec::from_canonical(scenario.horizon, &report.theta_after)?;
+            let text = ron::ser::to_string_pretty(&spec, ron::ser::PrettyConfig::default())
+                .map_err(|e| AppError::Argument {
+                    argument: "theta".into(),
+                    reason: e.to_string(),
+                })?;
+            write(&options.out.join(format!("theta_{number:03}.ron")), &text)?;
+            let c = &report.conditioning;
+            let _ = write!(
+                csv,
+                "{number},{},{},{},{},{},{},{},{},{},{},{:?}",
+                report.transitions_used,
+                report.dropped,
+                report.mean_td_error,
+                report.rms_td_error,
+                c.sigma_min,
+                c.sigma_max,
+                c.condition_number,
+                c.numerical_rank,
+                norm(&report.projection.step_before),
+                norm(&report.projection.step_after),
+                match report.projection.outcome {
+                    ProjectionOutcome::AlreadyFeasible => "feasible",
+                    ProjectionOutcome::Projected => "projected",
+                    ProjectionOutcome::FallbackScaled { .. } => "fallback-scaled",
+                    ProjectionOutcome::FallbackNoStep => "fallback-none",
+                },
+            );
+            for v in &report.theta_after {
+                let _ = write!(csv, ",{v}");
+            }
+            csv.push('\n');
+            write(&options.out.join("learning.csv"), &csv)?;
+            if options.progress {
+                eprintln!(
+                    "[learn] update {number}: {} transitions ({} dropped), mean TD {:.4e}, \
+                     cond {:.2e} (rank {}), |F| {:.3e} -> {:.3e}",
+                    report.transitions_used,
+                    report.dropped,
+                    report.mean_td_error,
+                    c.condition_number,
+                    c.numerical_rank,
+                    norm(&report.projection.step_before),
+                    norm(&report.projection.step_after),
+                );
+                let _ = std::io::stderr().flush();
+            }
+            updates.push(report);
+        }
+    }
+    let mut laps_csv = String::from("lap,cost,violation_steps,max_violation,min_clearance\n");
+    for l in laps.laps() {
+        let _ = writeln!(
+            laps_csv,
+            "{},{},{},{},{}",
+            l.lap, l.cost, l.violation_steps, l.max_violation, l.min_clearance
+        );
+    }
+    write(&options.out.join("laps.csv"), &laps_csv)?;
+    Ok(LearnSummary {
+        updates,
+        lap_costs: laps.laps().iter().map(|l| l.cost).collect(),
+        dropped: learner.dropped_total(),
+        policy_failures,
+        theta: learner.theta().to_vec(),
+    })
+}
