@@ -65,22 +65,23 @@ impl ThetaLayout {
         self.lambda() + packed_len(self.nd) + k - 1
     }
 
-    /// A human-readable name of entry `i` (`M[0,1]`, `dbar_3[2]`, `Lambda[1,2]`,
-    /// `sigma_7`), for CSV headers and reports.
+    /// A name of entry `i` without commas or spaces, for CSV headers and reports:
+    /// `M_0_1` (row, column), `dbar_3_2` (stage, component), `Lambda_1_2` (0-based row,
+    /// column of the upper triangle), `sigma_7` (stage, 1-based).
     pub fn name(&self, i: usize) -> String {
         if i < self.dbar(0) {
-            return format!("M[{},{}]", i / self.nx, i % self.nx);
+            return format!("M_{}_{}", i / self.nx, i % self.nx);
         }
         if i < self.lambda() {
             let j = i - self.dbar(0);
-            return format!("dbar_{}[{}]", j / self.nd, j % self.nd);
+            return format!("dbar_{}_{}", j / self.nd, j % self.nd);
         }
         if i < self.lambda() + packed_len(self.nd) {
             let mut p = i - self.lambda();
             for r in 0..self.nd {
                 let row = self.nd - r;
                 if p < row {
-                    return format!("Lambda[{},{}]", r, r + p);
+                    return format!("Lambda_{}_{}", r, r + p);
                 }
                 p -= row;
             }
@@ -254,10 +255,10 @@ mod tests {
         assert_eq!(l.theta.lambda(), 54);
         assert_eq!(l.theta.sigma(1), 60);
         assert_eq!(l.theta.sigma(15), 74);
-        assert_eq!(l.theta.name(1), "M[0,1]");
-        assert_eq!(l.theta.name(9 + 3 * 4 + 2), "dbar_4[2]");
-        assert_eq!(l.theta.name(54), "Lambda[0,0]");
-        assert_eq!(l.theta.name(58), "Lambda[1,2]");
+        assert_eq!(l.theta.name(1), "M_0_1");
+        assert_eq!(l.theta.name(9 + 3 * 4 + 2), "dbar_4_2");
+        assert_eq!(l.theta.name(54), "Lambda_0_0");
+        assert_eq!(l.theta.name(58), "Lambda_1_2");
         assert_eq!(l.theta.name(74), "sigma_15");
         // x_0 u_0 zeta_0 | 14 x (x u Sigma zeta) | x_N Sigma_N zeta_N
         assert_eq!(l.n, 8 + 14 * 14 + 12);
