@@ -106,11 +106,28 @@ fn set_window(ocp: &mut RobotOcp, k0: usize) {
 }
 
 fn settings(strategy: MuStrategy) -> Settings {
-    Settings {
+    let mut s = Settings {
         tol: 1e-8,
         mu_strategy: strategy,
         ..Settings::default()
+    };
+    // experiments: ROBUST_SET="constr_mult_init_max=0,mu_init=1"
+    if let Ok(v) = std::env::var("ROBUST_SET") {
+        for kv in v.split(',').filter(|t| !t.is_empty()) {
+            let (k, v) = kv.split_once('=').expect("name=value");
+            let v: f64 = v.parse().expect("number");
+            match k {
+                "constr_mult_init_max" => s.constr_mult_init_max = v,
+                "mu_init" => s.mu_init = v,
+                "bound_mult_init_val" => s.bound_mult_init_val = v,
+                "bound_push" => s.bound_push = v,
+                "bound_frac" => s.bound_frac = v,
+                "max_soc" => s.max_soc = v as usize,
+                _ => panic!("unknown setting {k}"),
+            }
+        }
     }
+    s
 }
 
 /// Cold-solves every 8th window of the lap; returns the windows that failed.
@@ -177,4 +194,300 @@ fn robust_cold_starts_adaptive() {
     let (failures, iterations) = sweep(Scheme::Robust, MuStrategy::Adaptive);
     eprintln!("adaptive: failures {failures:?}, {iterations} iterations");
     assert!(failures.len() <= 8, "{failures:?}");
+}
+
+/// `ROBUST_DIAG=<k0>,<max_iter>`: the largest dual-residual components and the obstacle
+/// rows' multipliers after `max_iter` iterations.
+#[test]
+fn diagnose() {
+    use rnmpc_ocp::nlp::Nlp;
+    let Ok(v) = std::env::var("ROBUST_DIAG") else {
+        return;
+    };
+    let (k0, it) = v.split_once(',').unwrap();
+    let (k0, it): (usize, usize) = (k0.parse().unwrap(), it.parse().unwrap());
+    let mut ocp = robot_ocp(Scheme::Robust);
+    set_window(&mut ocp, k0);
+    let mut s = settings(MuStrategy::Monotone);
+    s.max_iter = it;
+    let mut solver = Solver::new(&ocp, s).unwrap();
+    let sol = solver.solve(&mut ocp, None).unwrap().clone();
+    let (n, m) = (ocp.num_variables(), ocp.num_constraints());
+    let mut grad = vec![0.0; n];
+    ocp.gradient(&sol.x, &mut grad).unwrap();
+    let mut rows = vec![0; ocp.jacobian_nnz()];
+    let mut cols = vec![0; ocp.jacobian_nnz()];
+    ocp.jacobian_structure(&mut rows, &mut cols);
+    let mut jv = vec![0.0; ocp.jacobian_nnz()];
+    ocp.jacobian_values(&sol.x, &mut jv).unwrap();
+    let mut r: Vec<f64> = (0..n).map(|j| grad[j] - sol.z_l[j] + sol.z_u[j]).collect();
+    for p in 0..jv.len() {
+        r[cols[p]] += jv[p] * sol.lambda[rows[p]];
+    }
+    let l = ocp.layout().clone();
+    let name = |j: usize| {
+        for (k, v) in l.variables.iter().enumerate() {
+            if j >= v.x && j < v.x + 3 {
+                return format!("x{k}[{}]", j - v.x);
+            }
+            if v.has_u && j >= v.u && j < v.u + 2 {
+                return format!("u{k}[{}]", j - v.u);
+            }
+            if v.has_sigma && j >= v.sigma && j < v.sigma + 6 {
+                return format!("S{k}[{}]", j - v.sigma);
+            }
+            if j >= v.zeta && j < v.zeta + 3 {
+                return format!("z{k}[{}]", j - v.zeta);
+            }
+        }
+        "?".into()
+    };
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.sort_by(|a, b| r[*b].abs().partial_cmp(&r[*a].abs()).unwrap());
+    eprintln!(
+        "{:?} after {} iterations, mu {}",
+        sol.status, sol.statistics.iterations, sol.mu
+    );
+    for &j in &idx[..12] {
+        eprintln!(
+            "  {:8} r {:10.3e} x {:10.3e} g {:10.3e}",
+            name(j),
+            r[j],
+            sol.x[j],
+            grad[j]
+        );
+    }
+    let mut g = vec![0.0; m];
+    ocp.constraints(&sol.x, &mut g).unwrap();
+    for k in 0..=HORIZON {
+        let o = l.rows[k].obstacles;
+        let st = l.state(&sol.x, k);
+        eprintln!(
+            "  k {k:2} x ({:6.3},{:6.3}) g {:?} y {:?} zeta {:?}",
+            st[0],
+            st[1],
+            &g[o..o + 3]
+                .iter()
+                .map(|v| format!("{v:.2e}"))
+                .collect::<Vec<_>>(),
+            &sol.lambda[o..o + 3]
+                .iter()
+                .map(|v| format!("{v:.2e}"))
+                .collect::<Vec<_>>(),
+            &sol.x[l.variables[k].zeta..l.variables[k].zeta + 3]
+                .iter()
+                .map(|v| format!("{v:.2e}"))
+                .collect::<Vec<_>>()
+        );
+        if k >= 1 {
+            eprintln!(
+                "       Sigma {:?}",
+                l.sigma(&sol.x, k)
+                    .iter()
+                    .map(|v| format!("{v:.2e}"))
+                    .collect::<Vec<_>>()
+            );
+        }
+    }
+}
+
+/// IPOPT's `nlp_scaling_method = gradient-based` as a wrapper (experiment):
+/// `s_f = min(1, g_max / ||grad f(x0)||_inf)`, `s_i = min(1, g_max / ||grad g_i(x0)||_inf)`.
+struct Scaled<'a> {
+    p: &'a mut RobotOcp,
+    sf: f64,
+    sg: Vec<f64>,
+    rows: Vec<usize>,
+    lam: Vec<f64>,
+}
+
+impl<'a> Scaled<'a> {
+    fn new(p: &'a mut RobotOcp, gmax: f64) -> Self {
+        use rnmpc_ocp::nlp::Nlp;
+        let (n, m) = (p.num_variables(), p.num_constraints());
+        let mut x = vec![0.0; n];
+        p.initial_point(&mut x);
+        let mut g = vec![0.0; n];
+        p.gradient(&x, &mut g).unwrap();
+        let gi = g.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let sf = (gmax / gi).min(1.0);
+        let nj = p.jacobian_nnz();
+        let (mut r, mut c) = (vec![0; nj], vec![0; nj]);
+        p.jacobian_structure(&mut r, &mut c);
+        let mut v = vec![0.0; nj];
+        p.jacobian_values(&x, &mut v).unwrap();
+        let mut rn = vec![0.0f64; m];
+        for e in 0..nj {
+            rn[r[e]] = rn[r[e]].max(v[e].abs());
+        }
+        let sg = rn
+            .iter()
+            .map(|&a| if a > 0.0 { (gmax / a).min(1.0) } else { 1.0 })
+            .collect();
+        Self {
+            p,
+            sf,
+            sg,
+            rows: r,
+            lam: vec![0.0; m],
+        }
+    }
+}
+
+impl rnmpc_ocp::nlp::Nlp for Scaled<'_> {
+    fn num_variables(&self) -> usize {
+        self.p.num_variables()
+    }
+    fn num_constraints(&self) -> usize {
+        self.p.num_constraints()
+    }
+    fn bounds(&self, x_l: &mut [f64], x_u: &mut [f64], g_l: &mut [f64], g_u: &mut [f64]) {
+        self.p.bounds(x_l, x_u, g_l, g_u);
+        for i in 0..g_l.len() {
+            g_l[i] *= self.sg[i];
+            g_u[i] *= self.sg[i];
+        }
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        self.p.initial_point(x)
+    }
+    fn jacobian_nnz(&self) -> usize {
+        self.p.jacobian_nnz()
+    }
+    fn jacobian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
+        self.p.jacobian_structure(rows, cols)
+    }
+    fn hessian_nnz(&self) -> usize {
+        self.p.hessian_nnz()
+    }
+    fn hessian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
+        self.p.hessian_structure(rows, cols)
+    }
+    fn objective(&mut self, x: &[f64]) -> rnmpc_ocp::nlp::EvalResult<f64> {
+        Ok(self.sf * self.p.objective(x)?)
+    }
+    fn gradient(&mut self, x: &[f64], grad: &mut [f64]) -> rnmpc_ocp::nlp::EvalResult<()> {
+        self.p.gradient(x, grad)?;
+        grad.iter_mut().for_each(|v| *v *= self.sf);
+        Ok(())
+    }
+    fn constraints(&mut self, x: &[f64], g: &mut [f64]) -> rnmpc_ocp::nlp::EvalResult<()> {
+        self.p.constraints(x, g)?;
+        g.iter_mut().zip(&self.sg).for_each(|(v, s)| *v *= s);
+        Ok(())
+    }
+    fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) -> rnmpc_ocp::nlp::EvalResult<()> {
+        self.p.jacobian_values(x, values)?;
+        for (v, &r) in values.iter_mut().zip(&self.rows) {
+            *v *= self.sg[r];
+        }
+        Ok(())
+    }
+    fn hessian_values(
+        &mut self,
+        x: &[f64],
+        obj_factor: f64,
+        lambda: &[f64],
+        values: &mut [f64],
+    ) -> rnmpc_ocp::nlp::EvalResult<()> {
+        for i in 0..lambda.len() {
+            self.lam[i] = lambda[i] * self.sg[i];
+        }
+        self.p
+            .hessian_values(x, obj_factor * self.sf, &self.lam, values)
+    }
+}
+
+#[test]
+fn scaled_sweep() {
+    let Ok(gmax) = std::env::var("ROBUST_SCALED") else {
+        return;
+    };
+    let gmax: f64 = gmax.parse().unwrap();
+    for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
+        let mut ocp = robot_ocp(Scheme::Robust);
+        set_window(&mut ocp, 0);
+        let mut solver = Solver::new(&ocp, settings(strategy)).unwrap();
+        let mut failures = Vec::new();
+        let mut iterations = 0;
+        for k0 in (0..320).step_by(8) {
+            set_window(&mut ocp, k0);
+            let mut sc = Scaled::new(&mut ocp, gmax);
+            let sol = solver.solve(&mut sc, None).unwrap();
+            iterations += sol.statistics.iterations;
+            if !sol.status.is_success() {
+                failures.push((k0, sol.status));
+            }
+        }
+        eprintln!("scaled {gmax} {strategy:?}: {failures:?} {iterations} iterations");
+    }
+}
+
+/// The final KKT system at converged robust OCP points: `solve_kkt` succeeds with a
+/// relative residual below 1e-12 and its solution matches `K v` of `final_kkt_matrix`.
+#[test]
+fn final_kkt_system_is_solvable_at_converged_points() {
+    let mut ocp = robot_ocp(Scheme::Robust);
+    set_window(&mut ocp, 0);
+    let mut solver = Solver::new(&ocp, settings(MuStrategy::Monotone)).unwrap();
+    let (n, m) = (
+        rnmpc_ocp::nlp::Nlp::num_variables(&ocp),
+        rnmpc_ocp::nlp::Nlp::num_constraints(&ocp),
+    );
+    let mut checked = 0;
+    for k0 in [0, 8, 16, 48, 96, 160] {
+        set_window(&mut ocp, k0);
+        let status = solver.solve(&mut ocp, None).unwrap().status;
+        if !status.is_success() {
+            continue;
+        }
+        checked += 1;
+        // a right-hand side with entries of different sizes
+        let r_x0: Vec<f64> = (0..n).map(|j| ((j * 7 % 11) as f64 - 5.0) * 0.3).collect();
+        let r_g0: Vec<f64> = (0..m).map(|i| ((i * 5 % 13) as f64 - 6.0) * 0.1).collect();
+        let (mut r_x, mut r_g) = (r_x0.clone(), r_g0.clone());
+        let rel = solver
+            .solve_kkt(&mut r_x, &mut r_g)
+            .unwrap_or_else(|e| panic!("k0 {k0}: {e}"));
+        let k = solver.final_kkt_matrix().unwrap();
+        let v: Vec<f64> = k
+            .free_variables
+            .iter()
+            .map(|&j| r_x[j])
+            .chain(k.active_rows.iter().map(|&i| r_g[i]))
+            .collect();
+        let b: Vec<f64> = k
+            .free_variables
+            .iter()
+            .map(|&j| r_x0[j])
+            .chain(k.active_rows.iter().map(|&i| r_g0[i]))
+            .collect();
+        let mut kv = vec![0.0; k.dim];
+        k.multiply(&v, &mut kv);
+        let k_norm = {
+            let mut rs = vec![0.0f64; k.dim];
+            for c in 0..k.dim {
+                for p in k.col_ptr[c]..k.col_ptr[c + 1] {
+                    let r = k.row_idx[p];
+                    rs[r] += k.values[p].abs();
+                    if r != c {
+                        rs[c] += k.values[p].abs();
+                    }
+                }
+            }
+            rs.iter().fold(0.0f64, |a, &x| a.max(x))
+        };
+        let inf = |x: &[f64]| x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let r: Vec<f64> = b.iter().zip(&kv).map(|(b, kv)| b - kv).collect();
+        let normwise = inf(&r) / (inf(&b) + k_norm * inf(&v));
+        let plain = inf(&r) / inf(&b);
+        eprintln!(
+            "k0 {k0}: solve_kkt backward error {rel:.2e}, normwise {normwise:.2e}, \
+             ||b - Kv|| / ||b|| {plain:.2e}, ||K|| {k_norm:.2e}"
+        );
+        assert!(plain < 1e-10, "k0 {k0}: {plain}");
+        assert!(rel < 1e-12, "k0 {k0}: {rel}");
+        assert!(normwise < 1e-12, "k0 {k0}: {normwise}");
+    }
+    assert!(checked >= 4);
 }

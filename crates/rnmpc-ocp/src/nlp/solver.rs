@@ -17,9 +17,12 @@
 //! rows and `D_g[i] = 0` on equality rows. Fixed variables are not unknowns (their
 //! `dx` is 0 and their `r_x` is ignored); rows with two infinite bounds are not in the
 //! system (their `dlambda` is 0). No inertia-correction term is present; if the exact
-//! matrix has a zero pivot in faer's ordering, a tiny `delta_c` (1e-12 scaled) is put in
-//! the factor only, and iterative refinement against the exact matrix brings the relative
-//! residual to about 1e-14. [`Solver::final_kkt_matrix`] exposes that exact matrix.
+//! matrix has a zero pivot in faer's ordering, a static regularisation scaled to each
+//! diagonal entry (`+-eps max(|K_ii|, 1)`, `eps` from 1e-14 up, primal block `+`,
+//! constraint block `-`) is put in the factor only, and iterative refinement against the
+//! exact matrix brings the componentwise backward error to about 1e-16 (measured on the
+//! robot's robust OCP, where `||K||_inf ~ 1e14`: `tests/solver_robust_ocp.rs`).
+//! [`Solver::final_kkt_matrix`] exposes that exact matrix.
 
 use std::io::Write;
 use std::time::Instant;
@@ -614,23 +617,29 @@ impl Solver {
                 o.kkt.componentwise = true;
                 o.kkt.regularize_constraint_block(o.nf, 0.0);
                 let mut out = o.kkt.factor();
-                if !matches!(out, FactorOutcome::Ok(_)) && o.ma > 0 {
-                    let scale = inf_norm(&o.kkt.ref_values).max(1.0);
-                    let mut dc = 1e-12 * scale;
-                    for _ in 0..4 {
-                        o.kkt.values.copy_from_slice(&o.kkt.ref_values);
-                        for k in 0..o.ma {
-                            let slot = o.kkt.diag_slot[o.nf + k];
-                            o.kkt.values[slot] -= dc;
-                        }
-                        out = o.kkt.factor();
-                        if matches!(out, FactorOutcome::Ok(_)) {
-                            break;
-                        }
-                        dc *= 100.0;
-                    }
+                // A zero (or non-finite) pivot of the exact matrix in this ordering: factor
+                // a copy with a static regularisation scaled to each diagonal entry,
+                // `+eps max(|K_ii|, 1)` on the primal block and `-eps max(|K_ii|, 1)` on
+                // the constraint block, and refine against the exact matrix. Scaling to
+                // the diagonal (not to `||K||_inf`, ~1e17 at the robot's converged points
+                // where bound multipliers over tiny slacks dominate) keeps the perturbation
+                // relative to each row, so refinement converges.
+                let mut eps = 1e-14;
+                while !matches!(out, FactorOutcome::Ok(_)) && eps <= 1e-6 {
                     o.kkt.values.copy_from_slice(&o.kkt.ref_values);
+                    for i in 0..o.kkt.dim {
+                        let slot = o.kkt.diag_slot[i];
+                        let d = eps * o.kkt.ref_values[slot].abs().max(1.0);
+                        if i < o.nf {
+                            o.kkt.values[slot] += d;
+                        } else {
+                            o.kkt.values[slot] -= d;
+                        }
+                    }
+                    out = o.kkt.factor();
+                    eps *= 100.0;
                 }
+                o.kkt.values.copy_from_slice(&o.kkt.ref_values);
                 if !matches!(out, FactorOutcome::Ok(_)) {
                     o.kkt.use_ref = false;
                     o.kkt.componentwise = false;
