@@ -7,7 +7,7 @@
 use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
-use rnmpc_ocp::nlp::{MuStrategy, Settings, Solver, Status};
+use rnmpc_ocp::nlp::{BoundMultInitMethod, MuStrategy, Settings, Solver, Status};
 use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpModel, RobustOcp, Scheme};
 
 type RobotOcp =
@@ -123,6 +123,11 @@ fn settings(strategy: MuStrategy) -> Settings {
                 "bound_push" => s.bound_push = v,
                 "bound_frac" => s.bound_frac = v,
                 "max_soc" => s.max_soc = v as usize,
+                "mu_based" => {
+                    if v != 0.0 {
+                        s.bound_mult_init_method = BoundMultInitMethod::MuBased;
+                    }
+                }
                 _ => panic!("unknown setting {k}"),
             }
         }
@@ -186,14 +191,42 @@ fn nominal_cold_starts_all_solve() {
 fn robust_cold_starts_monotone() {
     let (failures, iterations) = sweep(Scheme::Robust, MuStrategy::Monotone);
     eprintln!("monotone: failures {failures:?}, {iterations} iterations");
-    assert!(failures.len() <= 8, "{failures:?}");
+    // Measured: 34 of 40 solve; fails at k0 = 32, 40, 80, 120, 232, 240 (docs/solver.md).
+    assert!(40 - failures.len() >= 34, "{failures:?}");
+}
+
+/// Cold-solves with `bound_mult_init_method = mu-based`.
+fn sweep_mu_based(strategy: MuStrategy) -> Vec<(usize, Status)> {
+    let mut ocp = robot_ocp(Scheme::Robust);
+    set_window(&mut ocp, 0);
+    let mut s = settings(strategy);
+    s.bound_mult_init_method = BoundMultInitMethod::MuBased;
+    let mut solver = Solver::new(&ocp, s).unwrap();
+    let mut failures = Vec::new();
+    for k0 in (0..320).step_by(8) {
+        set_window(&mut ocp, k0);
+        let sol = solver.solve(&mut ocp, None).unwrap();
+        if !sol.status.is_success() {
+            failures.push((k0, sol.status));
+        }
+    }
+    failures
+}
+
+#[test]
+fn robust_cold_starts_adaptive_mu_based_bound_multipliers() {
+    let failures = sweep_mu_based(MuStrategy::Adaptive);
+    eprintln!("adaptive, mu-based z0: failures {failures:?}");
+    // Measured: 38 of 40 solve; fails at k0 = 32, 40 (docs/solver.md).
+    assert!(40 - failures.len() >= 38, "{failures:?}");
 }
 
 #[test]
 fn robust_cold_starts_adaptive() {
     let (failures, iterations) = sweep(Scheme::Robust, MuStrategy::Adaptive);
     eprintln!("adaptive: failures {failures:?}, {iterations} iterations");
-    assert!(failures.len() <= 8, "{failures:?}");
+    // Measured: 34 of 40 solve; fails at k0 = 24, 32, 40, 64, 72, 232 (docs/solver.md).
+    assert!(40 - failures.len() >= 34, "{failures:?}");
 }
 
 /// `ROBUST_DIAG=<k0>,<max_iter>`: the largest dual-residual components and the obstacle
@@ -490,4 +523,32 @@ fn final_kkt_system_is_solvable_at_converged_points() {
         assert!(normwise < 1e-12, "k0 {k0}: {normwise}");
     }
     assert!(checked >= 4);
+}
+
+/// `ROBUST_HS_MU_BASED=1`: how many HS problems solve with mu-based bound multipliers.
+#[test]
+fn hs_with_mu_based_bound_multipliers() {
+    if std::env::var("ROBUST_HS_MU_BASED").is_err() {
+        return;
+    }
+    for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
+        for method in [BoundMultInitMethod::Constant, BoundMultInitMethod::MuBased] {
+            let (mut ok, mut total, mut iters) = (0, 0, 0);
+            for mut p in rnmpc_ocp::test_problems::hock_schittkowski() {
+                let s = Settings {
+                    mu_strategy: strategy,
+                    bound_mult_init_method: method,
+                    ..Settings::default()
+                };
+                let mut solver = Solver::new(&*p.problem, s).unwrap();
+                let sol = solver.solve(&mut *p.problem, None).unwrap();
+                total += 1;
+                iters += sol.statistics.iterations;
+                if sol.status.is_success() {
+                    ok += 1;
+                }
+            }
+            eprintln!("HS {strategy:?} {method:?}: {ok}/{total} solved, {iters} iterations");
+        }
+    }
 }

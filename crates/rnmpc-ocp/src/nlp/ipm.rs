@@ -39,7 +39,7 @@ use std::time::Instant;
 
 use super::kkt::{FactorOutcome, KktMatrix, NONE, inf_norm};
 use super::problem::{INFINITE_BOUND, Nlp};
-use super::settings::{AdaptiveMuOracle, MuStrategy, Settings};
+use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, Settings};
 use super::types::{IterationInfo, IterationObserver, SolverError, Statistics, Status};
 
 const KAPPA_D: f64 = 1e-5;
@@ -635,13 +635,33 @@ impl Ipm {
         }
         self.refresh_cres();
         let b = set.bound_mult_init_val;
+        // IPOPT's bound_mult_init_method: `constant` (z = bound_mult_init_val) or
+        // `mu-based` (z = mu_init / slack)
+        let mu_based = set.bound_mult_init_method == BoundMultInitMethod::MuBased;
+        let init = |slack: f64| if mu_based { set.mu_init / slack } else { b };
         for j in 0..self.nf {
-            self.zl[j] = if self.hl[j] { b } else { 0.0 };
-            self.zu[j] = if self.hu[j] { b } else { 0.0 };
+            self.zl[j] = if self.hl[j] {
+                init(self.x[j] - self.xl[j])
+            } else {
+                0.0
+            };
+            self.zu[j] = if self.hu[j] {
+                init(self.xu[j] - self.x[j])
+            } else {
+                0.0
+            };
         }
         for k in 0..self.ma {
-            self.vl[k] = if self.hdl[k] { b } else { 0.0 };
-            self.vu[k] = if self.hdu[k] { b } else { 0.0 };
+            self.vl[k] = if self.hdl[k] {
+                init(self.s[k] - self.dl[k])
+            } else {
+                0.0
+            };
+            self.vu[k] = if self.hdu[k] {
+                init(self.du[k] - self.s[k])
+            } else {
+                0.0
+            };
         }
         self.y.fill(0.0);
         if let Some((lam, z_l, z_u)) = warm {

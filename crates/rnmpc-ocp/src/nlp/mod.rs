@@ -30,7 +30,7 @@ mod solver;
 mod types;
 
 pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp};
-pub use settings::{AdaptiveMuOracle, MuStrategy, Settings};
+pub use settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, Settings};
 pub use solver::{KktMatrixRef, Solver};
 pub use types::{
     IterationInfo, IterationObserver, Solution, SolverError, Statistics, Status, WarmStart,

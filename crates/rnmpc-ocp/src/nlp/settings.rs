@@ -48,6 +48,22 @@ pub enum AdaptiveMuOracle {
     Probing,
 }
 
+/// How the bound multipliers of a cold start are initialised (IPOPT
+/// `bound_mult_init_method`).
+///
+/// On the robot's robust NMPC NLP (`tests/solver_robust_ocp.rs`, 40 cold starts along the
+/// figure-eight) `MuBased` solved 38 with adaptive mu against 34 with `Constant`, and 34
+/// with monotone mu (in 1899 iterations against 4267); `Constant` stays the default, as in
+/// IPOPT.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoundMultInitMethod {
+    /// Every bound multiplier starts at `bound_mult_init_val` (IPOPT `constant`).
+    #[default]
+    Constant,
+    /// Each bound multiplier starts at `mu_init / slack` (IPOPT `mu-based`).
+    MuBased,
+}
+
 /// Options of the interior-point solver. IPOPT's option names and defaults where IPOPT
 /// has the option.
 #[derive(Debug, Clone, PartialEq)]
@@ -106,6 +122,9 @@ pub struct Settings {
     pub bound_frac: f64,
     /// Initial value of the bound multipliers (IPOPT `bound_mult_init_val`, 1).
     pub bound_mult_init_val: f64,
+    /// Initialisation of the bound multipliers of a cold start (IPOPT
+    /// `bound_mult_init_method`, constant).
+    pub bound_mult_init_method: BoundMultInitMethod,
     /// Least-squares constraint multipliers larger than this are discarded (set to 0)
     /// (IPOPT `constr_mult_init_max`, 1e3; 0 means always start from 0).
     pub constr_mult_init_max: f64,
@@ -177,6 +196,7 @@ impl Default for Settings {
             bound_push: 1e-2,
             bound_frac: 1e-2,
             bound_mult_init_val: 1.0,
+            bound_mult_init_method: BoundMultInitMethod::Constant,
             constr_mult_init_max: 1e3,
             warm_start_init_point: false,
             warm_start_bound_push: 1e-3,
