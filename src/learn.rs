@@ -5,7 +5,9 @@
 //! `(px, py, psi, k)` (the plant's state and the reference index, since the reference
 //! moves), `V(s)` and `pi(s)` come from the policy NLP, `Q(s, a)` from the NLP with `u_0`
 //! fixed, gradients and Hessians (exact through `dz*/dtheta`, or the paper's
-//! `d2L/dtheta2`) from `rnmpc-sens`. A failed solve (after a cold retry) is an
+//! `d2L/dtheta2`) from `rnmpc-sens`. A failed warm solve is retried by
+//! [`MpcController::evaluate_one_off`] (cold, then warm solves along the reference); a
+//! solve that fails on every rung is an
 //! [`EvaluationFailure`]: the learner drops the transition and counts it, and the plant
 //! runs on a fallback action (the previous plan's next input, or the reference input
 //! clipped).
@@ -134,9 +136,10 @@ impl QApproximator for RobotQ {
             .evaluate_v(&s, k, Start::Warm, opts)
             .map_err(|e| EvaluationFailure::new(e.to_string()))?;
         if !e.status.is_success() {
+            // The one-off ladder: a cold start, then warm solves along the reference.
             e = self
                 .controller
-                .evaluate_v(&s, k, Start::Cold, opts)
+                .evaluate_one_off(&s, k, None, opts)
                 .map_err(|e| EvaluationFailure::new(e.to_string()))?;
         }
         match e.sensitivities {
@@ -172,9 +175,11 @@ impl QApproximator for RobotQ {
             .evaluate_q(&s, k, &a, Start::Warm, opts)
             .map_err(|e| EvaluationFailure::new(e.to_string()))?;
         if !e.status.is_success() {
+            // A fresh V solve at (s, k) by the one-off ladder, then Q warm from it (and
+            // cold if that fails too).
             e = self
                 .controller
-                .evaluate_q(&s, k, &a, Start::Cold, opts)
+                .evaluate_one_off(&s, k, Some(&a), opts)
                 .map_err(|e| EvaluationFailure::new(e.to_string()))?;
         }
         match e.sensitivities {
@@ -327,6 +332,14 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
                 .collect();
         } else {
             policy_failures += 1;
+            if options.progress
+                && let Err(f) = &acted
+            {
+                eprintln!(
+                    "[learn] step {k}: policy solve failed ({}), fallback input",
+                    f.reason
+                );
+            }
             a = if plan.is_empty() {
                 let r = reference.input(k);
                 let (lo, hi) = (scenario.input_bounds.lower, scenario.input_bounds.upper);

@@ -73,7 +73,9 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
 }
 
 /// Solver settings of a cold MPC solve: IPOPT's defaults with the adaptive barrier
-/// update and `tol = 1e-8`.
+/// update and `tol = 1e-8`. (`BoundMultInitMethod::MuBased` solves more cold starts,
+/// 38 of 40 along the lap against 34, `docs/solver.md`, but made 16 of 328 solves of a
+/// warm-started closed-loop lap fail, against none: not the default.)
 pub fn closed_loop_settings() -> Settings {
     Settings {
         tol: 1e-8,
@@ -134,6 +136,8 @@ struct Workspace {
     warm: WarmStart,
     /// Reference index of the last successful solve (for the shifted warm start).
     last_success: Option<usize>,
+    /// A copy of the last successful solution (the solver's own may be a failed one).
+    last_good: Option<Solution>,
     counts: StatusCounts,
 }
 
@@ -147,6 +151,7 @@ impl Workspace {
             warm_settings: warm_settings(settings),
             warm: WarmStart::default(),
             last_success: None,
+            last_good: None,
             counts: StatusCounts::default(),
         })
     }
@@ -252,14 +257,16 @@ impl MpcController {
         self.fill_window(k0);
         let w = &mut self.policy;
         w.ocp.set_problem(state, &self.x_ref, &self.u_ref)?;
-        let warm = match (start, w.last_success) {
-            (Start::Warm, Some(prev)) if prev + 1 == k0 => {
-                let previous = w.solver.solution().clone();
-                w.ocp.shifted_warm_start(&previous, &mut w.warm);
+        // Warm: from the previous solution when it succeeded, shifted by one stage (or as
+        // it is at the same k0). After a failure the next solve is cold: a warm start
+        // shifted over several stages was measured to chain failures (docs/learning.md).
+        let warm = match (start, w.last_success, &w.last_good) {
+            (Start::Warm, Some(prev), Some(good)) if prev + 1 == k0 => {
+                w.ocp.shifted_warm_start(good, &mut w.warm);
                 true
             }
-            (Start::Warm, Some(prev)) if prev == k0 => {
-                w.warm.copy_from_solution(w.solver.solution());
+            (Start::Warm, Some(prev), Some(good)) if prev == k0 => {
+                w.warm.copy_from_solution(good);
                 true
             }
             _ => false,
@@ -286,12 +293,18 @@ impl MpcController {
         w.ocp.set_action(Some(action))?;
         let policy_matches =
             self.policy.last_success == Some(k0) && self.policy.ocp.state() == state.as_slice();
-        let warm = start == Start::Warm && policy_matches;
-        if warm {
-            w.warm.copy_from_solution(self.policy.solver.solution());
-            let u0 = w.ocp.layout().variables[0].u;
-            w.warm.x[u0..u0 + 2].copy_from_slice(action);
-        }
+        let warm = match (
+            &self.policy.last_good,
+            start == Start::Warm && policy_matches,
+        ) {
+            (Some(good), true) => {
+                w.warm.copy_from_solution(good);
+                let u0 = w.ocp.layout().variables[0].u;
+                w.warm.x[u0..u0 + 2].copy_from_slice(action);
+                true
+            }
+            _ => false,
+        };
         solve_workspace(w, k0, warm, sensitivities)
     }
 
@@ -396,6 +409,12 @@ fn solve_workspace(
     let u0 = [u[0], u[1]];
     w.counts.record(status, iterations);
     w.last_success = status.is_success().then_some(k0);
+    if status.is_success() {
+        match &mut w.last_good {
+            Some(good) => good.clone_from(w.solver.solution()),
+            None => w.last_good = Some(w.solver.solution().clone()),
+        }
+    }
     let (mut sens, mut sens_err) = (None, None);
     if let Some(options) = sensitivities {
         match compute(&mut w.solver, &mut w.ocp, options) {

@@ -32,6 +32,10 @@ pub trait ParametricNlp: Nlp {
     fn parameter_derivatives(&self, x: &[f64], lambda: &[f64], out: &mut ParameterDerivatives);
 }
 
+/// The largest relative residual accepted from the solver's own final KKT solve; above
+/// it the sensitivities switch to the equilibrated LU of [`crate::kkt`].
+pub const KKT_RESIDUAL_LIMIT: f64 = 1e-10;
+
 /// What to compute (`dV/dtheta` always).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SensitivityOptions {
@@ -168,22 +172,9 @@ pub fn compute<P: ParametricNlp + ?Sized>(
     }
     let (mut dx, mut dl) = (vec![0.0; n * p], vec![0.0; m * p]);
     let mut worst: f64 = 0.0;
-    // The solver's own final factorisation first; if it has none (a zero pivot in its
-    // pivot-free ordering), an equilibrated LU of the same matrix.
+    // The solver's own final factorisation first; if it has none, or its residual is
+    // above KKT_RESIDUAL_LIMIT, an equilibrated LU of the same matrix.
     let mut own: Option<OwnKkt> = None;
-    let mut probe_x = vec![0.0; n];
-    let mut probe_g = vec![0.0; m];
-    if let Err(e) = solver.solve_kkt(&mut probe_x, &mut probe_g) {
-        match e {
-            SolverError::KktUnavailable(_) => {
-                own = Some(
-                    OwnKkt::new(problem, solver.solution()).ok_or(SensitivityError::Singular)?,
-                );
-                result.kkt_source = KktSource::Equilibrated;
-            }
-            other => return Err(other.into()),
-        }
-    }
     for t in 0..p {
         let (cx, cg) = (
             &mut rhs_x[t * n..(t + 1) * n],
@@ -194,7 +185,25 @@ pub fn compute<P: ParametricNlp + ?Sized>(
         }
         let residual = match &own {
             Some(k) => k.solve(cx, cg),
-            None => solver.solve_kkt(cx, cg)?,
+            None => {
+                let (bx, bg) = (cx.to_vec(), cg.to_vec());
+                match solver.solve_kkt(cx, cg) {
+                    Ok(r) if r <= KKT_RESIDUAL_LIMIT => r,
+                    Ok(_) | Err(SolverError::KktUnavailable(_)) => {
+                        // The solver's factorisation is missing or inaccurate here: an
+                        // equilibrated LU of the same matrix instead, for every column.
+                        let k = OwnKkt::new(problem, solver.solution())
+                            .ok_or(SensitivityError::Singular)?;
+                        result.kkt_source = KktSource::Equilibrated;
+                        cx.copy_from_slice(&bx);
+                        cg.copy_from_slice(&bg);
+                        let r = k.solve(cx, cg);
+                        own = Some(k);
+                        r
+                    }
+                    Err(other) => return Err(other.into()),
+                }
+            }
         };
         worst = worst.max(residual);
         for i in 0..n {

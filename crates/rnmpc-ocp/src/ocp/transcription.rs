@@ -1204,15 +1204,23 @@ where
     /// takes stage `k + 1`'s values, the last stage is repeated, multipliers are divided
     /// by `gamma` since every stage moves one power of the discount forward).
     pub fn shifted_warm_start(&self, previous: &Solution, out: &mut WarmStart) {
+        self.shifted_warm_start_by(previous, 1, out);
+    }
+
+    /// [`RobustOcp::shifted_warm_start`] by `steps >= 1` stages (stage `k` takes stage
+    /// `min(k + steps, N)`, multipliers divided by `gamma^steps`): the warm start after
+    /// failed solves, from the last solution that succeeded.
+    pub fn shifted_warm_start_by(&self, previous: &Solution, steps: usize, out: &mut WarmStart) {
         let l = &self.core.layout;
         let n = l.horizon;
-        let inv_gamma = 1.0 / self.core.config.discount;
+        let steps = steps.max(1);
+        let inv_gamma = self.core.config.discount.powi(-(steps.min(n) as i32));
         out.x.resize(l.n, 0.0);
         out.z_l.resize(l.n, 0.0);
         out.z_u.resize(l.n, 0.0);
         out.lambda.resize(l.m, 0.0);
         for k in 0..=n {
-            let src = (k + 1).min(n);
+            let src = (k + steps).min(n);
             let (dv, sv) = (&l.variables[k], &l.variables[src]);
             let mut copy = |d: usize, s: usize, len: usize, scale: f64| {
                 for i in 0..len {
@@ -1223,11 +1231,7 @@ where
             };
             copy(dv.x, sv.x, l.nx, inv_gamma);
             if dv.has_u {
-                let su = if l.variables[src].has_u {
-                    sv.u
-                } else {
-                    l.variables[n - 1].u
-                };
+                let su = if sv.has_u { sv.u } else { l.variables[n - 1].u };
                 copy(dv.u, su, l.nu, inv_gamma);
             }
             if dv.has_sigma && sv.has_sigma {
@@ -1245,10 +1249,11 @@ where
                 }
             }
         }
-        // x_0 = s: its multiplier is the old costate of x_1, i.e. the old dynamics rows 0.
-        let r0 = &l.rows[0];
+        // x_0 = s: its multiplier is the old costate of x_steps, i.e. the old dynamics
+        // rows of stage steps - 1.
+        let (r0, rs) = (&l.rows[0], &l.rows[(steps - 1).min(n - 1)]);
         for i in 0..l.nx {
-            out.lambda[r0.initial + i] = previous.lambda[r0.dynamics + i] * inv_gamma;
+            out.lambda[r0.initial + i] = previous.lambda[rs.dynamics + i] * inv_gamma;
         }
         // The fixed first input of Q(s, a) keeps the action.
         if let Some(a) = &self.core.action {
