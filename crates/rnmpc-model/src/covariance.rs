@@ -54,6 +54,33 @@ pub fn pack_symmetric<S: Copy>(n: usize, full: &[S], packed: &mut [S]) {
     }
 }
 
+/// `f(x, u, d)`, the closed-loop `A = df/dx - df/du K` (`nx x nx`), `df/du` and
+/// `B = df/dd`, row-major, in the scalar `S` (through [`Dynamics::jacobians`]).
+#[allow(clippy::too_many_arguments)] // the model's arguments, the gain and four outputs
+pub fn closed_loop_jacobians<S: Scalar, F: Dynamics>(
+    model: &F,
+    x: &[S],
+    u: &[S],
+    d: &[S],
+    gain: &[f64],
+    x_next: &mut [S],
+    a: &mut [S],
+    ju: &mut [S],
+    b: &mut [S],
+) {
+    let Dims { nx, nu, .. } = model.dims();
+    model.jacobians(x, u, d, x_next, a, ju, b);
+    for i in 0..nx {
+        for j in 0..nx {
+            let mut acc = a[i * nx + j];
+            for k in 0..nu {
+                acc -= ju[i * nu + k] * gain[k * nx + j];
+            }
+            a[i * nx + j] = acc;
+        }
+    }
+}
+
 /// `Sigma+ = A Sigma A' + B Lambda B'` with `A = df/dx - df/du K`, `B = df/dd` at
 /// `(x, u, d)`.
 ///
@@ -76,17 +103,7 @@ pub fn propagate_covariance<S: Scalar, F: Dynamics>(
     let mut a: Buf<S> = SmallVec::from_elem(zero, nx * nx);
     let mut ju: Buf<S> = SmallVec::from_elem(zero, nx * nu);
     let mut b: Buf<S> = SmallVec::from_elem(zero, nx * nd);
-    model.jacobians(x, u, d, &mut x_next, &mut a, &mut ju, &mut b);
-    // A = df/dx - df/du K
-    for i in 0..nx {
-        for j in 0..nx {
-            let mut acc = a[i * nx + j];
-            for k in 0..nu {
-                acc -= ju[i * nu + k] * gain[k * nx + j];
-            }
-            a[i * nx + j] = acc;
-        }
-    }
+    closed_loop_jacobians(model, x, u, d, gain, &mut x_next, &mut a, &mut ju, &mut b);
     // T1 = A Sigma (nx x nx), T2 = B Lambda (nx x nd)
     let mut t1: Buf<S> = SmallVec::from_elem(zero, nx * nx);
     for i in 0..nx {

@@ -35,7 +35,9 @@ use rnmpc_model::ad::{
     ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, hessian_masked, jacobian,
     jacobian_masked,
 };
-use rnmpc_model::covariance::{packed_index, packed_len, propagate_covariance};
+use rnmpc_model::covariance::{
+    closed_loop_jacobians, packed_index, packed_len, propagate_covariance,
+};
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
@@ -243,30 +245,27 @@ where
         self.model_rows(k, z, p, model);
     }
 
-    /// `h(x_k, u_k) + m(sigma_k) r(b' Sigma_k b)` (no margin at `k = 0` or nominal).
-    fn obstacle_rows<S: Scalar>(&self, k: usize, z: &[S], p: &[S], out: &mut [S]) {
+    /// The ingredients of stage `k`'s tightened rows: `h(x, u)` into `h`, the
+    /// feedback-corrected gradients `b_j = (dh_j/dx - dh_j/du K_k)'` (`K_N = 0`) into `b`
+    /// (`nh x nx`), `q_j = b_j' Sigma b_j` into `q`; returns the margin `m(sigma_k)`.
+    #[allow(clippy::too_many_arguments)] // the stage's pieces and the three outputs
+    fn tightening<S: Scalar>(
+        &self,
+        k: usize,
+        x: &[S],
+        u: &[S],
+        sigma: &[S],
+        p: &[S],
+        h: &mut [S],
+        b: &mut [S],
+        q: &mut [S],
+    ) -> S {
         let (nx, nu, nd, nh, _) = self.dims();
         let n = self.layout.horizon;
-        let po = param_offsets(nx, nd);
-        let (mut ub, mut sb) = (Buf::new(), Buf::new());
-        let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
-        self.model.constraints.eval(x, u, &mut out[..nh]);
-        if !(self.layout.robust() && k >= 1) {
-            return;
-        }
-        let mut hv: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
         let mut hx: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nx);
         let mut hu: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nu);
-        self.model
-            .constraints
-            .jacobians(x, u, &mut hv, &mut hx, &mut hu);
-        let sig = p[po.sigma];
-        let margin = match self.config.margin {
-            Margin::Paper => (sig * 2.0).sqrt(),
-            Margin::Radius => sig,
-        };
+        self.model.constraints.jacobians(x, u, h, &mut hx, &mut hu);
         for j in 0..nh {
-            let mut b: Buf<S> = SmallVec::with_capacity(nx);
             for i in 0..nx {
                 let mut bi = hx[j * nx + i];
                 if k < n {
@@ -274,15 +273,39 @@ where
                         bi -= hu[j * nu + c] * self.gains[k * nu * nx + c * nx + i];
                     }
                 }
-                b.push(bi);
+                b[j * nx + i] = bi;
             }
-            let mut q = S::cst(0.0);
+            let bj = &b[j * nx..(j + 1) * nx];
+            let mut acc = S::cst(0.0);
             for a in 0..nx {
                 for c in 0..nx {
-                    q += b[a] * sigma[packed_index(nx, a, c)] * b[c];
+                    acc += bj[a] * sigma[packed_index(nx, a, c)] * bj[c];
                 }
             }
-            out[j] += margin * guarded_sqrt(q, self.config.sqrt_eps);
+            q[j] = acc;
+        }
+        let sig = p[param_offsets(nx, nd).sigma];
+        match self.config.margin {
+            Margin::Paper => (sig * 2.0).sqrt(),
+            Margin::Radius => sig,
+        }
+    }
+
+    /// `h(x_k, u_k) + m(sigma_k) r(b' Sigma_k b)` (no margin at `k = 0` or nominal).
+    fn obstacle_rows<S: Scalar>(&self, k: usize, z: &[S], p: &[S], out: &mut [S]) {
+        let (nx, _, _, nh, _) = self.dims();
+        let (mut ub, mut sb) = (Buf::new(), Buf::new());
+        let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
+        self.model.constraints.eval(x, u, &mut out[..nh]);
+        if !(self.layout.robust() && k >= 1) {
+            return;
+        }
+        let mut hv: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
+        let mut b: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nx);
+        let mut q: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh);
+        let margin = self.tightening(k, x, u, sigma, p, &mut hv, &mut b, &mut q);
+        for j in 0..nh {
+            out[j] += margin * guarded_sqrt(q[j], self.config.sqrt_eps);
         }
     }
 
@@ -301,37 +324,13 @@ where
         let (mut ub, mut sb) = (Buf::new(), Buf::new());
         let (_, u, _) = self.split(k, z, &mut ub, &mut sb);
         // Obstacle rows.
-        let (mut hv, mut hx, mut hu): (Buf<f64>, Buf<f64>, Buf<f64>) = (
-            SmallVec::from_elem(0.0, nh),
-            SmallVec::from_elem(0.0, nh * nx),
-            SmallVec::from_elem(0.0, nh * nu),
-        );
-        self.model
-            .constraints
-            .jacobians(x, u, &mut hv, &mut hx, &mut hu);
-        let sig = p[po.sigma];
-        let margin = match self.config.margin {
-            Margin::Paper => (2.0 * sig).sqrt(),
-            Margin::Radius => sig,
-        };
+        let mut hv: Buf<f64> = SmallVec::from_elem(0.0, nh);
+        let mut bs: Buf<f64> = SmallVec::from_elem(0.0, nh * nx);
+        let mut qs: Buf<f64> = SmallVec::from_elem(0.0, nh);
+        let margin = self.tightening(k, x, u, sigma, p, &mut hv, &mut bs, &mut qs);
         let eps = self.config.sqrt_eps;
         for j in 0..nh {
-            let mut b: Buf<f64> = SmallVec::with_capacity(nx);
-            for i in 0..nx {
-                let mut bi = hx[j * nx + i];
-                if k < n {
-                    for c in 0..nu {
-                        bi -= hu[j * nu + c] * self.gains[k * nu * nx + c * nx + i];
-                    }
-                }
-                b.push(bi);
-            }
-            let mut q = 0.0;
-            for a in 0..nx {
-                for c in 0..nx {
-                    q += b[a] * sigma[packed_index(nx, a, c)] * b[c];
-                }
-            }
+            let (b, q) = (&bs[j * nx..(j + 1) * nx], qs[j]);
             let dr = if q >= 0.0 {
                 0.5 / (q + eps).sqrt()
             } else {
@@ -362,17 +361,18 @@ where
             SmallVec::from_elem(0.0, nx * nu),
             SmallVec::from_elem(0.0, nx * nd),
         );
-        self.model
-            .dynamics
-            .jacobians(x, u, d, &mut xn, &mut a, &mut ju, &mut jd);
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
-        for i in 0..nx {
-            for j in 0..nx {
-                a[i * nx + j] -= (0..nu)
-                    .map(|l| ju[i * nu + l] * gain[l * nx + j])
-                    .sum::<f64>();
-            }
-        }
+        closed_loop_jacobians(
+            &self.model.dynamics,
+            x,
+            u,
+            d,
+            gain,
+            &mut xn,
+            &mut a,
+            &mut ju,
+            &mut jd,
+        );
         for r in 0..nx {
             for s2 in r..nx {
                 let row = nh + nx + packed_index(nx, r, s2);
@@ -618,19 +618,18 @@ where
         let mut a: Buf<S> = SmallVec::from_elem(zero, nx * nx);
         let mut ju: Buf<S> = SmallVec::from_elem(zero, nx * nu);
         let mut jd: Buf<S> = SmallVec::from_elem(zero, nx * nd);
-        c.model
-            .dynamics
-            .jacobians(x, u, &d, &mut xn, &mut a, &mut ju, &mut jd);
         let gain = &c.gains[self.k * nu * nx..(self.k + 1) * nu * nx];
-        for i in 0..nx {
-            for j in 0..nx {
-                let mut acc = a[i * nx + j];
-                for l in 0..nu {
-                    acc -= ju[i * nu + l] * gain[l * nx + j];
-                }
-                a[i * nx + j] = acc;
-            }
-        }
+        closed_loop_jacobians(
+            &c.model.dynamics,
+            x,
+            u,
+            &d,
+            gain,
+            &mut xn,
+            &mut a,
+            &mut ju,
+            &mut jd,
+        );
         // N A (nx x nx)
         let mut na: Buf<S> = SmallVec::from_elem(zero, nx * nx);
         for i in 0..nx {
