@@ -2,7 +2,8 @@
 //!
 //! At step `k` the controller solves `V(s_k)` at reference index `k`, warm-started from
 //! the shifted solution of step `k - 1`. A failed solve is handled, never fatal: it is
-//! retried from a cold start (the reference window), and if that fails as well, the
+//! retried from the same shifted primal point with the cold settings, then from a cold
+//! start (the reference window), and if that fails as well, the
 //! plant receives the previous plan's next input (the shifted plan), or the reference
 //! input clipped to the bounds when there is no plan. Every attempt's status is counted.
 
@@ -18,7 +19,8 @@ use crate::mpc::{MpcController, MpcError, Start, StatusCounts};
 pub struct FallbackCounts {
     /// Steps solved warm.
     pub warm: usize,
-    /// Steps solved by a cold retry after a failed warm solve (or cold by design).
+    /// Steps solved by a retry after a failed warm solve (primal-only warm start from
+    /// the last good solution, then cold), or cold by design (the first step).
     pub cold: usize,
     /// Steps that applied the previous plan's next input.
     pub previous_plan: usize,
@@ -67,7 +69,10 @@ pub fn run_scheme(
         }
         let mut time = 0.0;
         let mut input = None;
-        for (attempt, start) in [Start::Warm, Start::Cold].into_iter().enumerate() {
+        for (attempt, start) in [Start::Warm, Start::WarmPrimal, Start::Cold]
+            .into_iter()
+            .enumerate()
+        {
             match controller.evaluate_v(s, k, start, None) {
                 Ok(e) => {
                     time += e.solve_time;

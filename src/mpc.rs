@@ -184,6 +184,10 @@ pub enum Start {
     /// From the previous solution of the same workspace, shifted by one stage when the
     /// reference index advanced by one (cold when there is none).
     Warm,
+    /// Like [`Start::Warm`] but primal only, with the cold settings (IPOPT's default
+    /// multiplier initialisation and barrier), and from the last successful solution
+    /// shifted over up to half a horizon: the retry after failed warm solves.
+    WarmPrimal,
 }
 
 /// A receding-horizon controller on the figure-eight: `V(s)`, `pi(s)` and `Q(s, a)`.
@@ -260,18 +264,31 @@ impl MpcController {
         // Warm: from the previous solution when it succeeded, shifted by one stage (or as
         // it is at the same k0). After a failure the next solve is cold: a warm start
         // shifted over several stages was measured to chain failures (docs/learning.md).
-        let warm = match (start, w.last_success, &w.last_good) {
-            (Start::Warm, Some(prev), Some(good)) if prev + 1 == k0 => {
-                w.ocp.shifted_warm_start(good, &mut w.warm);
+        let warm_like = matches!(start, Start::Warm | Start::WarmPrimal);
+        // A primal retry may shift the last good solution over several stages (up to
+        // half a horizon) after failed steps.
+        let max_shift = if start == Start::WarmPrimal {
+            self.horizon / 2
+        } else {
+            1
+        };
+        let warm = match (warm_like, w.last_success, &w.last_good) {
+            (true, Some(prev), Some(good)) if prev < k0 && k0 - prev <= max_shift => {
+                w.ocp.shifted_warm_start_by(good, k0 - prev, &mut w.warm);
                 true
             }
-            (Start::Warm, Some(prev), Some(good)) if prev == k0 => {
+            (true, Some(prev), Some(good)) if prev == k0 => {
                 w.warm.copy_from_solution(good);
                 true
             }
             _ => false,
         };
-        solve_workspace(w, k0, warm, sensitivities)
+        let mode = match (warm, start) {
+            (false, _) => Mode::Cold,
+            (true, Start::WarmPrimal) => Mode::WarmPrimal,
+            (true, _) => Mode::Warm,
+        };
+        solve_workspace(w, k0, mode, sensitivities)
     }
 
     /// Solves `Q(s, a)` at reference index `k0`. With [`Start::Warm`] it starts from the
@@ -293,19 +310,23 @@ impl MpcController {
         w.ocp.set_action(Some(action))?;
         let policy_matches =
             self.policy.last_success == Some(k0) && self.policy.ocp.state() == state.as_slice();
-        let warm = match (
+        let mode = match (
             &self.policy.last_good,
-            start == Start::Warm && policy_matches,
+            start != Start::Cold && policy_matches,
         ) {
             (Some(good), true) => {
                 w.warm.copy_from_solution(good);
                 let u0 = w.ocp.layout().variables[0].u;
                 w.warm.x[u0..u0 + 2].copy_from_slice(action);
-                true
+                if start == Start::WarmPrimal {
+                    Mode::WarmPrimal
+                } else {
+                    Mode::Warm
+                }
             }
-            _ => false,
+            _ => Mode::Cold,
         };
-        solve_workspace(w, k0, warm, sensitivities)
+        solve_workspace(w, k0, mode, sensitivities)
     }
 
     /// A one-off solve of `V(s)` (or `Q(s, a)` with `action`) at reference index `k0`,
@@ -386,19 +407,29 @@ impl MpcController {
     }
 }
 
+/// How a workspace's solve starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    Cold,
+    Warm,
+    WarmPrimal,
+}
+
 fn solve_workspace(
     w: &mut Workspace,
     k0: usize,
-    warm: bool,
+    mode: Mode,
     sensitivities: Option<SensitivityOptions>,
 ) -> Result<Evaluation, MpcError> {
-    let settings = if warm {
+    let settings = if mode == Mode::Warm {
         w.warm_settings.clone()
     } else {
         w.cold_settings.clone()
     };
     w.solver.set_settings(settings)?;
-    let sol = w.solver.solve(&mut w.ocp, warm.then_some(&w.warm))?;
+    let sol = w
+        .solver
+        .solve(&mut w.ocp, (mode != Mode::Cold).then_some(&w.warm))?;
     let (status, value, iterations, solve_time) = (
         sol.status,
         sol.objective,
@@ -408,8 +439,8 @@ fn solve_workspace(
     let u = w.ocp.first_input(&sol.x);
     let u0 = [u[0], u[1]];
     w.counts.record(status, iterations);
-    w.last_success = status.is_success().then_some(k0);
     if status.is_success() {
+        w.last_success = Some(k0);
         match &mut w.last_good {
             Some(good) => good.clone_from(w.solver.solution()),
             None => w.last_good = Some(w.solver.solution().clone()),

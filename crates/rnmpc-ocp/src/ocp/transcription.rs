@@ -361,18 +361,19 @@ where
             SmallVec::from_elem(0.0, nx * nu),
             SmallVec::from_elem(0.0, nx * nd),
         );
+        self.model
+            .dynamics
+            .jacobians(x, u, d, &mut xn, &mut a, &mut ju, &mut jd);
+        // A = df/dx - df/du K (the same rounding as before the shared helper existed:
+        // the closed loop near obstacle 3 is sensitive to it, docs/ocp.md).
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
-        closed_loop_jacobians(
-            &self.model.dynamics,
-            x,
-            u,
-            d,
-            gain,
-            &mut xn,
-            &mut a,
-            &mut ju,
-            &mut jd,
-        );
+        for i in 0..nx {
+            for j in 0..nx {
+                a[i * nx + j] -= (0..nu)
+                    .map(|l| ju[i * nu + l] * gain[l * nx + j])
+                    .sum::<f64>();
+            }
+        }
         for r in 0..nx {
             for s2 in r..nx {
                 let row = nh + nx + packed_index(nx, r, s2);
