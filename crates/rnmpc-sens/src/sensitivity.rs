@@ -32,9 +32,38 @@ pub trait ParametricNlp: Nlp {
     fn parameter_derivatives(&self, x: &[f64], lambda: &[f64], out: &mut ParameterDerivatives);
 }
 
-/// The largest relative residual accepted from the solver's own final KKT solve; above
-/// it the sensitivities switch to the equilibrated LU of [`crate::kkt`].
+/// The largest relative residual `||b - K v||_inf / ||b||_inf` accepted from the solver's
+/// own final KKT solve; above it the sensitivities switch to the equilibrated LU of
+/// [`crate::kkt`].
 pub const KKT_RESIDUAL_LIMIT: f64 = 1e-10;
+
+/// `||b - K v||_inf / ||b||_inf` in the solver's reduced numbering.
+fn plain_residual(
+    k: &rnmpc_ocp::nlp::KktMatrixRef<'_>,
+    bx: &[f64],
+    bg: &[f64],
+    vx: &[f64],
+    vg: &[f64],
+) -> f64 {
+    let nf = k.free_variables.len();
+    let (mut v, mut b) = (vec![0.0; k.dim], vec![0.0; k.dim]);
+    for (a, &j) in k.free_variables.iter().enumerate() {
+        v[a] = vx[j];
+        b[a] = bx[j];
+    }
+    for (a, &i) in k.active_rows.iter().enumerate() {
+        v[nf + a] = vg[i];
+        b[nf + a] = bg[i];
+    }
+    let mut kv = vec![0.0; k.dim];
+    k.multiply(&v, &mut kv);
+    let num = kv
+        .iter()
+        .zip(&b)
+        .fold(0.0f64, |acc, (x, y)| acc.max((x - y).abs()));
+    let den = b.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
+    if den > 0.0 { num / den } else { num }
+}
 
 /// What to compute (`dV/dtheta` always).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -187,7 +216,13 @@ pub fn compute<P: ParametricNlp + ?Sized>(
             Some(k) => k.solve(cx, cg),
             None => {
                 let (bx, bg) = (cx.to_vec(), cg.to_vec());
-                match solver.solve_kkt(cx, cg) {
+                // The residual `solve_kkt` reports is not reliable at these points (it
+                // returned 1.0 for accurate solutions): measure it with the exact matrix.
+                let checked = solver
+                    .solve_kkt(cx, cg)
+                    .and_then(|_| solver.final_kkt_matrix())
+                    .map(|k| plain_residual(&k, &bx, &bg, cx, cg));
+                match checked {
                     Ok(r) if r <= KKT_RESIDUAL_LIMIT => r,
                     Ok(_) | Err(SolverError::KktUnavailable(_)) => {
                         // The solver's factorisation is missing or inaccurate here: an
