@@ -178,6 +178,24 @@ where
         (l.nx, l.nu, l.nd, l.nh, l.ns)
     }
 
+    /// A random point `z_k` for the sparsity probe, with a diagonally dominant
+    /// `Sigma_k` so that `b' Sigma b > 0`: on the guarded root's exponential branch
+    /// derivatives underflow to exact zeros and would look structural.
+    fn probe_point(&self, k: usize, rng: &mut SplitMix) -> Vec<f64> {
+        let nz = self.block_len(k);
+        let mut z: Vec<f64> = (0..nz).map(|_| rng.next()).collect();
+        if self.layout.variables[k].has_sigma {
+            let (nx, start) = (self.layout.nx, nz - self.layout.ns);
+            for i in 0..nx {
+                z[start + packed_index(nx, i, i)] = 2.0 + 0.5 * rng.next();
+                for j in i + 1..nx {
+                    z[start + packed_index(nx, i, j)] *= 0.3;
+                }
+            }
+        }
+        z
+    }
+
     /// Length of `z_k`.
     fn block_len(&self, k: usize) -> usize {
         self.blocks[k].len()
@@ -804,18 +822,7 @@ where
                 vec![0.0; m * nz],
             );
             for _trial in 0..3 {
-                let mut z: Vec<f64> = (0..nz).map(|_| rng.next()).collect();
-                // A diagonally dominant Sigma_k keeps b' Sigma b > 0: on the guarded
-                // root's exponential branch derivatives underflow to exact zeros.
-                if c.layout.variables[k].has_sigma {
-                    let (nx, start) = (c.layout.nx, nz - c.layout.ns);
-                    for i in 0..nx {
-                        z[start + packed_index(nx, i, i)] = 2.0 + 0.5 * rng.next();
-                        for j in i + 1..nx {
-                            z[start + packed_index(nx, i, j)] *= 0.3;
-                        }
-                    }
-                }
+                let z = c.probe_point(k, &mut rng);
                 let w: Vec<f64> = (0..m).map(|_| rng.next()).collect();
                 let rows_f = StageEval {
                     core: c,
@@ -850,16 +857,7 @@ where
             let (mut gp, mut hp, mut jp) =
                 (vec![0.0; dim], vec![0.0; dim * dim], vec![0.0; m * dim]);
             for _trial in 0..3 {
-                let mut zp: Vec<f64> = (0..nz).map(|_| rng.next()).collect();
-                if c.layout.variables[k].has_sigma {
-                    let (nx, start) = (c.layout.nx, nz - c.layout.ns);
-                    for i in 0..nx {
-                        zp[start + packed_index(nx, i, i)] = 2.0 + 0.5 * rng.next();
-                        for j in i + 1..nx {
-                            zp[start + packed_index(nx, i, j)] *= 0.3;
-                        }
-                    }
-                }
+                let mut zp = c.probe_point(k, &mut rng);
                 let pr: Vec<f64> = (0..np).map(|_| 1.5 + 0.5 * rng.next()).collect();
                 zp.extend_from_slice(&pr);
                 let w: Vec<f64> = (0..m).map(|_| rng.next()).collect();
