@@ -113,10 +113,12 @@ pub(crate) struct FinalSystem {
     resid: Vec<f64>,
     corr: Vec<f64>,
     colmajor: Vec<f64>,
-    /// Per-column norms `||r||`, `||c||`, `||y||`.
+    /// Per-column norms `||r||`, `||c||`, `||y||`, and a per-column flag of non-finite
+    /// entries (0 while all are finite).
     col_r: Vec<f64>,
     col_c: Vec<f64>,
     col_y: Vec<f64>,
+    col_bad: Vec<f64>,
 }
 
 impl std::fmt::Debug for FinalSystem {
@@ -249,8 +251,8 @@ fn gather<S: Simd>(
     }
 }
 
-/// `work <- (L D L')^-1 work` on `ld`-strided rows: the forward solve by the rows of
-/// `L`, the backward solve (with `D^-1`) by its columns.
+/// `work <- (L D L')^-1 src` on `ld`-strided rows: the forward solve by the rows of
+/// `L` (reading `src`, writing `work`), the backward solve (with `D^-1`) by its columns.
 struct TriangularSolves<'a> {
     l_row_ptr: &'a [usize],
     l_row_col: &'a [usize],
@@ -258,6 +260,7 @@ struct TriangularSolves<'a> {
     col_ptr: &'a [usize],
     row_idx: &'a [usize],
     values: &'a [f64],
+    src: &'a [f64],
     work: &'a mut [f64],
     ld: usize,
 }
@@ -274,6 +277,7 @@ impl WithSimd for TriangularSolves<'_> {
             col_ptr: cp,
             row_idx: ri,
             values: lv,
+            src,
             work,
             ld,
         } = self;
@@ -281,9 +285,12 @@ impl WithSimd for TriangularSolves<'_> {
         for i in 0..dim {
             let (head, tail) = work.split_at_mut(i * ld);
             let range = l_row_ptr[i]..l_row_ptr[i + 1];
-            if !range.is_empty() {
+            let base = &src[i * ld..(i + 1) * ld];
+            if range.is_empty() {
+                tail[..ld].copy_from_slice(base);
+            } else {
                 let (cols, coefs) = (&l_row_col[range.clone()], &l_row_val[range]);
-                gather::<S>(&mut tail[..ld], None, 1.0, head, ld, 0, cols, coefs);
+                gather::<S>(&mut tail[..ld], Some(base), 1.0, head, ld, 0, cols, coefs);
             }
         }
         for k in (0..dim).rev() {
@@ -480,7 +487,12 @@ impl FinalSystem {
         for v in [&mut sys.rhs, &mut sys.sol, &mut sys.resid, &mut sys.corr] {
             *v = vec![0.0; dim * 8];
         }
-        for v in [&mut sys.col_r, &mut sys.col_c, &mut sys.col_y] {
+        for v in [
+            &mut sys.col_r,
+            &mut sys.col_c,
+            &mut sys.col_y,
+            &mut sys.col_bad,
+        ] {
             *v = vec![0.0; 8];
         }
         sys.ensure_mem(1);
@@ -541,15 +553,16 @@ impl FinalSystem {
         true
     }
 
-    /// `work <- (L D L')^-1 work` (`dim x ld`, ld-strided, `nc` live columns).
+    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided, `nc`
+    /// live columns).
     fn apply(&mut self, kkt: &KktMatrix, which: Buffer, ld: usize, nc: usize) {
         let Some(symbolic) = self.symbolic.as_ref() else {
             return;
         };
         let dim = kkt.dim;
-        let work = match which {
-            Buffer::Sol => &mut self.sol[..dim * ld],
-            Buffer::Corr => &mut self.corr[..dim * ld],
+        let (src, work) = match which {
+            Buffer::Sol => (&self.rhs[..dim * ld], &mut self.sol[..dim * ld]),
+            Buffer::Corr => (&self.resid[..dim * ld], &mut self.corr[..dim * ld]),
         };
         match symbolic.raw() {
             SymbolicCholeskyRaw::Simplicial(sym) => {
@@ -560,6 +573,7 @@ impl FinalSystem {
                     col_ptr: sym.col_ptr(),
                     row_idx: sym.row_idx(),
                     values: &self.l_values,
+                    src,
                     work,
                     ld,
                 });
@@ -572,7 +586,7 @@ impl FinalSystem {
                 let cm = &mut self.colmajor[..dim * nc];
                 for i in 0..dim {
                     for j in 0..nc {
-                        cm[j * dim + i] = work[i * ld + j];
+                        cm[j * dim + i] = src[i * ld + j];
                     }
                 }
                 SupernodalLdltRef::new(sym, &self.l_values).solve_in_place_with_conj(
@@ -590,7 +604,8 @@ impl FinalSystem {
         }
     }
 
-    /// `resid = c - A y` and the worst backward error over the `nc` columns.
+    /// `resid = c - A y` and the worst backward error over the `nc` columns
+    /// (`col_c` holds the column maxima of `|c|`).
     fn residual(&mut self, dim: usize, ld: usize, nc: usize) -> f64 {
         pulp::Arch::new().dispatch(Residual {
             a_row_ptr: &self.a_row_ptr,
@@ -601,26 +616,32 @@ impl FinalSystem {
             resid: &mut self.resid[..dim * ld],
             ld,
         });
-        let (cr, cc, cy) = (
-            &mut self.col_r[..nc],
-            &mut self.col_c[..nc],
-            &mut self.col_y[..nc],
+        // Column maxima of |r| and |y| over all ld lanes (the padding is zero), lane by
+        // lane so that the loop vectorises; `bad` turns non-finite on a NaN or infinity.
+        let (cr, cy, bad) = (
+            &mut self.col_r[..ld],
+            &mut self.col_y[..ld],
+            &mut self.col_bad[..ld],
         );
         cr.fill(0.0);
-        cc.fill(0.0);
         cy.fill(0.0);
+        bad.fill(0.0);
         for i in 0..dim {
-            let row = i * ld..i * ld + nc;
-            let it = self.resid[row.clone()]
-                .iter()
-                .zip(&self.rhs[row.clone()])
-                .zip(&self.sol[row]);
-            for (j, ((r, c), y)) in it.enumerate() {
-                cr[j] = cr[j].max(r.abs());
-                cc[j] = cc[j].max(c.abs());
-                cy[j] = cy[j].max(y.abs());
+            let (r, y) = (
+                &self.resid[i * ld..(i + 1) * ld],
+                &self.sol[i * ld..(i + 1) * ld],
+            );
+            for j in 0..ld {
+                let (a, b) = (r[j].abs(), y[j].abs());
+                cr[j] = if a > cr[j] { a } else { cr[j] };
+                cy[j] = if b > cy[j] { b } else { cy[j] };
+                bad[j] += (a + b) * 0.0;
             }
         }
+        if bad.iter().any(|v| *v != 0.0) {
+            return f64::INFINITY;
+        }
+        let cc = &self.col_c[..nc];
         let mut worst = 0.0f64;
         for j in 0..nc {
             let den = cc[j] + self.norm * cy[j];
@@ -653,8 +674,13 @@ impl FinalSystem {
         ] {
             fit(v, dim * ld);
         }
-        for v in [&mut self.col_r, &mut self.col_c, &mut self.col_y] {
-            fit(v, nc);
+        for v in [
+            &mut self.col_r,
+            &mut self.col_c,
+            &mut self.col_y,
+            &mut self.col_bad,
+        ] {
+            fit(v, ld);
         }
         // c = P S b (padding columns zero), y = c.
         let perm = std::mem::take(&mut self.perm);
@@ -667,14 +693,19 @@ impl FinalSystem {
             }
             dst[nc..].fill(0.0);
         }
-        self.sol[..dim * ld].copy_from_slice(&self.rhs[..dim * ld]);
+        let cc = &mut self.col_c[..nc];
+        cc.fill(0.0);
+        for k in 0..dim {
+            for (m, v) in cc.iter_mut().zip(&self.rhs[k * ld..k * ld + nc]) {
+                *m = m.max(v.abs());
+            }
+        }
         self.apply(kkt, Buffer::Sol, ld, nc);
         let mut err = self.residual(dim, ld, nc);
         for _ in 0..max_steps {
             if err <= tol || !err.is_finite() {
                 break;
             }
-            self.corr[..dim * ld].copy_from_slice(&self.resid[..dim * ld]);
             self.apply(kkt, Buffer::Corr, ld, nc);
             for (y, d) in self.sol[..dim * ld].iter_mut().zip(&self.corr) {
                 *y += d;

@@ -351,6 +351,9 @@ struct Factor {
     rp_col: Vec<usize>,
     rp_pos: Vec<usize>,
     d: Vec<f64>,
+    /// `1 / d_j` of every 1x1 pivot (a multiplication in the later rows and the solves
+    /// instead of a division).
+    dinv: Vec<f64>,
     /// [`SINGLE`] outside pairs, [`PAIR_FIRST`] / [`PAIR_SECOND`] for the positions
     /// `t, t + 1` of a pivot pair (variable, row).
     kind: Vec<u8>,
@@ -479,6 +482,7 @@ impl Factor {
             rp_col,
             rp_pos,
             d: vec![0.0; n],
+            dinv: vec![0.0; n],
             kind,
             block: vec![false; n],
             off: vec![0.0; n],
@@ -517,7 +521,7 @@ impl Factor {
                     x[r] -= v * yj;
                 }
                 if self.kind[j] == SINGLE {
-                    let lkj = yj / self.d[j];
+                    let lkj = yj * self.dinv[j];
                     dk -= lkj * yj;
                     self.l[pos] = lkj;
                 } else if second && j == k - 1 {
@@ -534,7 +538,8 @@ impl Factor {
                         } else {
                             inertia.negative += 1;
                         }
-                        let lkj = yj / s11;
+                        self.dinv[j] = 1.0 / s11;
+                        let lkj = yj * self.dinv[j];
                         dk -= lkj * yj;
                         self.l[pos] = lkj;
                     } else {
@@ -555,7 +560,7 @@ impl Factor {
                     self.l[pt] = lkt;
                     self.l[pos] = lkj;
                 } else {
-                    let lkj = yj / self.d[j];
+                    let lkj = yj * self.dinv[j];
                     dk -= lkj * yj;
                     self.l[pos] = lkj;
                 }
@@ -597,6 +602,7 @@ impl Factor {
                 x.fill(0.0);
                 return FactorOutcome::Singular;
             }
+            self.dinv[k] = 1.0 / dk;
         }
         FactorOutcome::Ok(inertia)
     }
@@ -626,7 +632,7 @@ impl Factor {
                 y[t + 1] = (d1 * b - e * a) / det;
                 t += 2;
             } else {
-                y[t] /= self.d[t];
+                y[t] *= self.dinv[t];
                 t += 1;
             }
         }
