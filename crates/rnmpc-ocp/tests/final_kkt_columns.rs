@@ -1,7 +1,7 @@
 //! `Solver::solve_kkt_columns`: many right-hand sides of the final KKT system at once
 //! agree with one-column solves and with the exact matrix, on HS071, a banded chain with
-//! a fixed variable and a dense QP (whose factor is supernodal, solved by faer instead of
-//! the row kernels); bad lengths are errors.
+//! a fixed variable and a dense QP (a dense factor through the same row kernels); bad
+//! lengths are errors.
 
 mod solver_common;
 

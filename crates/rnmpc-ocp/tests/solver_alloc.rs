@@ -111,7 +111,7 @@ fn warm_solves_do_not_allocate() {
             "chain {strategy:?}: second solve allocated {n_alloc} times"
         );
 
-        // the scalable OCP of test_problems (larger KKT, possibly supernodal)
+        // the scalable OCP of test_problems (a larger KKT)
         let mut o = UnicycleTracking::new(60);
         let mut solver = Solver::new(
             &o,

@@ -1,35 +1,40 @@
-//! The final KKT system for sensitivities: symmetric equilibration, the `L D L^T` of the
-//! equilibrated matrix, and solves for many right-hand sides at once with iterative
-//! refinement against the exact matrix.
+//! The final KKT system for sensitivities: symmetric equilibration, an `L D L^T` of the
+//! equilibrated matrix with pivot pairs for every free variable, and solves for many
+//! right-hand sides at once, checked (and if needed refined) against the exact matrix.
 //!
 //! At the converged points of interest the exact matrix `K` (see [`super::Solver`]) has
 //! entries from about `1e-4` to `1e17` (`Sigma_x = z / (x - x_l)` of active bounds, and
 //! `1 / D_g` of inactive rows). It is equilibrated symmetrically by Ruiz sweeps,
 //! `s_i <- s_i / sqrt(max_j |(S K S)_ij|)`, until every row maximum of `S K S` is within
 //! `RUIZ_TOL` of 1, with each `s_i` rounded to a power of two, so that `S K S` is `K`
-//! scaled *exactly* (no rounding). The system gets its own symbolic `L D L^T` (faer's AMD
-//! ordering `P` of the pattern, built once per structure; fewer fill-ins than the
-//! iteration's constrained ordering, whose purpose, no structurally zero pivot, the
-//! regularisation below serves here): with `A = P S K S P'`,
+//! scaled *exactly* (no rounding).
+//!
+//! **The factor.** Many variables have a (near) zero diagonal at the solution: the
+//! covariance entries `Sigma_k` enter the Lagrangian almost linearly, and the states
+//! sit next to equality rows with a zero diagonal. A pivot-free order then meets tiny
+//! pivots (faer's AMD order with dynamic regularisation met 132 of 402 on the robot,
+//! with a backward error of about `6e-8` that took a refinement step to remove). Here
+//! every variable without finite bounds is paired with the lowest-numbered untaken
+//! equality row through it (138 pairs on the robot), and the pairs are pivoted by the
+//! iteration's factorisation ([`KktMatrix`]): a 1x1 or 2x2 pivot chosen per pair by
+//! Bunch and Kaufman's test, on its own AMD order of the merged pattern (symbolic work
+//! once per structure). With `A = P S K S P'`,
 //!
 //! ```text
-//!   A y = c,   c = P S b,   x = S P' y,       A = L D L'   (L unit lower triangular),
+//!   A y = c,   c = P S b,   x = S P' y,       A = L D L'   (L unit lower triangular,
+//!                                                           D 1x1 and 2x2 blocks),
 //! ```
 //!
-//! and the numeric factorisation replaces a pivot `|d| <= PIVOT_EPS` by
-//! `sign(d) PIVOT_DELTA` (faer's dynamic regularisation), which is the factorisation of
-//! `A + (PIVOT_DELTA - d) e_k e_k'` for each such pivot `k`. That happens where this
-//! pivot-free order meets a (near) zero pivot: the covariance entries `Sigma_k` enter the
-//! Lagrangian almost linearly, so their diagonal is about 0 next to equality rows with a
-//! zero diagonal. On the robot's robust OCP the first solve then has a backward error of
-//! about `6e-8` (`PIVOT_EPS = PIVOT_DELTA` from `1e-12` to `1e-6` gave `1e-4` to `1.5e-7`;
-//! `1e-8` was best) and one refinement step brings it to about `1e-15`. Iterative refinement with the exact `A` removes the perturbation,
+//! exactly, with no perturbed pivot: on the robot's robust OCP the first solve has a
+//! backward error of about `1e-16`. Every solve is checked by its residual against the
+//! exact `A`; above the caller's tolerance, iterative refinement
 //!
 //! ```text
-//!   y <- y + (L D L')^-1 (c - A y),
+//!   y <- y + (L D L')^-1 (c - A y)
 //! ```
 //!
-//! and the accuracy reported is the normwise backward error of the equilibrated system,
+//! follows. The accuracy reported is the normwise backward error of the equilibrated
+//! system,
 //!
 //! ```text
 //!   omega = ||c - A y||_inf / (||c||_inf + ||A||_inf ||y||_inf)
@@ -38,27 +43,21 @@
 //!
 //! per column, which neither hides behind the `1e17` entries (the normwise error with
 //! `||K||` would be tiny for any `x`) nor is 1 for rows whose solution entries round to
-//! zero next to a `1e17` diagonal (as the componentwise error is).
+//! zero next to a `1e17` diagonal (as the componentwise error is). A singular pivot (a
+//! zero 1x1 pivot or a singular 2x2 block) makes the factorisation fail: the solver then
+//! reports the final system as unavailable.
 //!
 //! Right-hand sides are row-major (`dim x ncols`, row `i` contiguous) and stored
 //! internally with a stride padded to a multiple of 8. Every kernel is a gather
 //! `row_i <- base_i - sum_j a_ij row_j` (forward solve with the rows of `L`, backward
 //! solve with its columns, the residual with the rows of `A`) over chunks of up to 32
 //! columns held in registers, dispatched by `pulp` to the widest vector instructions of
-//! the machine (FMA where available). A supernodal factor is solved by faer instead.
+//! the machine (FMA where available); the `D` solve scales rows (1x1) or combines two
+//! rows (2x2 blocks).
 
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::ldlt::factor::{LdltParams, LdltRegularization};
-use faer::sparse::linalg::cholesky::supernodal::SupernodalLdltRef;
-use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
-    factorize_symbolic_cholesky,
-};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side, Spec};
 use pulp::{Simd, WithSimd};
 
-use super::kkt::KktMatrix;
+use super::kkt::{FactorOutcome, KktMatrix};
 
 /// Upper bound on the Ruiz sweeps (they stop once every row maximum is within
 /// `RUIZ_TOL` of 1; the previous call's scaling is the starting point).
@@ -66,10 +65,6 @@ const RUIZ_SWEEPS: usize = 12;
 /// Stop the Ruiz sweeps when `|1 - max_j |(S K S)_ij|| <= RUIZ_TOL` for every row (the
 /// scaling is then rounded to powers of two, a factor `sqrt(2)` at most either way).
 const RUIZ_TOL: f64 = 0.1;
-/// Pivots of the equilibrated matrix at most this large in magnitude are replaced ...
-const PIVOT_EPS: f64 = 1e-8;
-/// ... by this value (sign kept).
-const PIVOT_DELTA: f64 = 1e-8;
 
 /// The equilibration, the factor and the solve buffers of the final KKT system.
 #[derive(Default)]
@@ -82,19 +77,15 @@ pub(crate) struct FinalSystem {
     norm: f64,
     /// Row maxima during the Ruiz sweeps (length `dim`).
     rowmax: Vec<f64>,
-    /// The symbolic `L D L^T` of the pattern of `K` (AMD ordering), built once per
-    /// structure (`None` if that failed).
-    symbolic: Option<SymbolicCholesky<usize>>,
-    /// The fill-reducing order: node `perm[k]` of `K` is eliminated `k`-th.
-    perm: Vec<usize>,
-    /// `L D L^T` values of `A`.
-    l_values: Vec<f64>,
-    /// Whether `l_values` holds a usable factor.
+    /// The pivot-pair `L D L^T` of `S K S` (its pattern is `K`'s; `None` if the symbolic
+    /// analysis failed).
+    factor: Option<KktMatrix>,
+    /// Whether `factor` holds a usable factorisation.
     factored: bool,
-    /// Scratch of the numeric factorisation and of faer's supernodal solve, and the
-    /// number of right-hand sides it is sized for.
-    mem: Option<(MemBuffer, usize)>,
-    /// Rows of the strict lower triangle of `L`: `(column, position in l_values)`.
+    /// The elimination order: node `perm[k]` of `K` is eliminated `k`-th.
+    perm: Vec<usize>,
+    /// Rows of the strict lower triangle of `L`: `(column, position in the factor's
+    /// column storage)`.
     l_row_ptr: Vec<usize>,
     l_row_col: Vec<usize>,
     l_row_pos: Vec<usize>,
@@ -106,19 +97,20 @@ pub(crate) struct FinalSystem {
     a_row_pos: Vec<usize>,
     /// Their equilibrated values.
     a_row_val: Vec<f64>,
-    /// `c`, `y`, the residual, the correction (`dim x ld`), and a column-major copy for
-    /// the supernodal solve.
+    /// `c`, `y`, the residual and the correction (`dim x ld`).
     rhs: Vec<f64>,
     sol: Vec<f64>,
     resid: Vec<f64>,
     corr: Vec<f64>,
-    colmajor: Vec<f64>,
     /// Per-column norms `||r||`, `||c||`, `||y||`, and a per-column flag of non-finite
     /// entries (0 while all are finite).
     col_r: Vec<f64>,
     col_c: Vec<f64>,
     col_y: Vec<f64>,
     col_bad: Vec<f64>,
+    /// The inverse of the 2x2 block of `D` starting at each position (`None` for 1x1
+    /// pivots and second positions).
+    blocks: Vec<Option<(f64, f64, f64)>>,
 }
 
 impl std::fmt::Debug for FinalSystem {
@@ -252,14 +244,19 @@ fn gather<S: Simd>(
 }
 
 /// `work <- (L D L')^-1 src` on `ld`-strided rows: the forward solve by the rows of
-/// `L` (reading `src`, writing `work`), the backward solve (with `D^-1`) by its columns.
+/// `L` (reading `src`, writing `work`), the `D` solve, and the backward solve by the
+/// columns of `L`.
 struct TriangularSolves<'a> {
     l_row_ptr: &'a [usize],
     l_row_col: &'a [usize],
     l_row_val: &'a [f64],
-    col_ptr: &'a [usize],
-    row_idx: &'a [usize],
-    values: &'a [f64],
+    l_ptr: &'a [usize],
+    l_row: &'a [usize],
+    l: &'a [f64],
+    /// `1 / d_t` of the 1x1 pivots.
+    dinv: &'a [f64],
+    /// The inverse `(i11, i12, i22)` of the 2x2 block starting at each position, if any.
+    blocks: &'a [Option<(f64, f64, f64)>],
     src: &'a [f64],
     work: &'a mut [f64],
     ld: usize,
@@ -274,14 +271,16 @@ impl WithSimd for TriangularSolves<'_> {
             l_row_ptr,
             l_row_col,
             l_row_val,
-            col_ptr: cp,
-            row_idx: ri,
-            values: lv,
+            l_ptr,
+            l_row,
+            l,
+            dinv,
+            blocks,
             src,
             work,
             ld,
         } = self;
-        let dim = cp.len() - 1;
+        let dim = l_ptr.len() - 1;
         for i in 0..dim {
             let (head, tail) = work.split_at_mut(i * ld);
             let range = l_row_ptr[i]..l_row_ptr[i + 1];
@@ -293,12 +292,32 @@ impl WithSimd for TriangularSolves<'_> {
                 gather::<S>(&mut tail[..ld], Some(base), 1.0, head, ld, 0, cols, coefs);
             }
         }
+        let mut t = 0;
+        while t < dim {
+            if let Some((i11, i12, i22)) = blocks[t] {
+                let (first, second) = work[t * ld..(t + 2) * ld].split_at_mut(ld);
+                for (a, b) in first.iter_mut().zip(second.iter_mut()) {
+                    let (u, v) = (*a, *b);
+                    *a = i11 * u + i12 * v;
+                    *b = i12 * u + i22 * v;
+                }
+                t += 2;
+            } else {
+                let s = dinv[t];
+                for a in &mut work[t * ld..(t + 1) * ld] {
+                    *a *= s;
+                }
+                t += 1;
+            }
+        }
         for k in (0..dim).rev() {
+            let range = l_ptr[k]..l_ptr[k + 1];
+            if range.is_empty() {
+                continue;
+            }
             let (head, tail) = work.split_at_mut((k + 1) * ld);
-            let range = cp[k] + 1..cp[k + 1];
-            let (cols, coefs) = (&ri[range.clone()], &lv[range]);
-            let inv = 1.0 / lv[cp[k]];
-            gather::<S>(&mut head[k * ld..], None, inv, tail, ld, k + 1, cols, coefs);
+            let (cols, coefs) = (&l_row[range.clone()], &l[range]);
+            gather::<S>(&mut head[k * ld..], None, 1.0, tail, ld, k + 1, cols, coefs);
         }
     }
 }
@@ -386,66 +405,52 @@ impl FinalSystem {
         self.norm = self.rowmax.iter().fold(0.0f64, |a, &v| a.max(v));
     }
 
-    /// Scratch for the factorisation and for solves of `nc` columns (allocates only when
-    /// it grows). False when it cannot be allocated.
-    fn ensure_mem(&mut self, nc: usize) -> bool {
-        if self.mem.as_ref().is_some_and(|(_, cols)| *cols >= nc) {
-            return true;
-        }
-        let Some(symbolic) = self.symbolic.as_ref() else {
-            return false;
-        };
-        let req = StackReq::any_of(&[
-            symbolic.factorize_numeric_ldlt_scratch::<f64>(
-                Par::Seq,
-                Spec::<LdltParams, f64>::default(),
-            ),
-            symbolic.solve_in_place_scratch::<f64>(nc, Par::Seq),
-        ]);
-        match MemBuffer::try_new(req) {
-            Ok(m) => {
-                self.mem = Some((m, nc));
-                true
-            }
-            Err(_) => false,
-        }
-    }
-
     /// The workspace for the structure of `kkt` (the solver builds a new one when its
-    /// structure changes): the rows of `L` and of the permuted `A`, the factor, and the
-    /// buffers of a one-column solve, so that [`Solver::solve_kkt`] does not allocate.
+    /// structure changes): the pivot pairs, the symbolic factor, the rows of `L` and of
+    /// the permuted `A`, and the buffers of a one-column solve, so that
+    /// [`Solver::solve_kkt`] does not allocate.
+    ///
+    /// `unbounded[j]` (`j < nf`) tells the variables without finite bounds, `equality[k]`
+    /// the constraint rows `nf + k` with equal bounds: each unbounded variable is paired
+    /// with the lowest-numbered untaken equality row that has an entry in its column.
     ///
     /// [`Solver::solve_kkt`]: super::Solver::solve_kkt
-    pub fn new(kkt: &KktMatrix) -> Self {
+    pub fn new(kkt: &KktMatrix, nf: usize, unbounded: &[bool], equality: &[bool]) -> Self {
         let mut sys = Self::default();
         let dim = kkt.dim;
-        let pattern =
-            SymbolicSparseColMatRef::new_checked(dim, dim, &kkt.col_ptr, None, &kkt.row_idx);
-        let Ok(symbolic) = factorize_symbolic_cholesky(
-            pattern,
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
-        ) else {
+        let mut taken = vec![false; dim];
+        let mut pairs = Vec::new();
+        for j in 0..nf.min(dim) {
+            if !unbounded.get(j).copied().unwrap_or(false) {
+                continue;
+            }
+            // rows of column j, ascending: the constraint rows come after the variables
+            let rows = &kkt.row_idx[kkt.col_ptr[j]..kkt.col_ptr[j + 1]];
+            if let Some(&r) = rows
+                .iter()
+                .find(|&&r| r >= nf && !taken[r] && equality.get(r - nf).copied().unwrap_or(false))
+            {
+                taken[r] = true;
+                pairs.push((j, r));
+            }
+        }
+        let Ok(factor) =
+            KktMatrix::from_pattern(dim, nf, kkt.col_ptr.clone(), kkt.row_idx.clone(), &pairs)
+        else {
             return sys;
         };
-        if let SymbolicCholeskyRaw::Simplicial(sym) = symbolic.raw() {
-            csc_rows(
-                sym.col_ptr(),
-                sym.row_idx(),
-                &mut sys.l_row_ptr,
-                &mut sys.l_row_col,
-                &mut sys.l_row_pos,
-            );
-            sys.l_row_val = vec![0.0; sys.l_row_pos.len()];
-        }
+        let (fwd, inv, l_ptr, l_row) = factor.factor_pattern();
+        csc_rows(
+            l_ptr,
+            l_row,
+            &mut sys.l_row_ptr,
+            &mut sys.l_row_col,
+            &mut sys.l_row_pos,
+        );
+        sys.l_row_val = vec![0.0; sys.l_row_pos.len()];
         // Full rows of A = P K P' in permuted numbering: entry (r, c) of K (lower,
         // r >= c) is (inv[r], inv[c]) and its mirror.
-        let (fwd, inv): (Vec<usize>, Vec<usize>) = match symbolic.perm() {
-            Some(p) => (p.arrays().0.to_vec(), p.arrays().1.to_vec()),
-            None => ((0..dim).collect(), (0..dim).collect()),
-        };
-        sys.perm = fwd;
+        sys.perm = fwd.to_vec();
         let ptr = &mut sys.a_row_ptr;
         ptr.resize(dim + 1, 0);
         for c in 0..dim {
@@ -479,11 +484,11 @@ impl FinalSystem {
                 }
             }
         }
-        sys.l_values = vec![0.0; symbolic.len_val()];
-        sys.symbolic = Some(symbolic);
+        sys.factor = Some(factor);
         sys.scale = vec![1.0; dim];
         sys.ruiz = vec![1.0; dim];
         sys.rowmax = vec![0.0; dim];
+        sys.blocks = vec![None; dim];
         for v in [&mut sys.rhs, &mut sys.sol, &mut sys.resid, &mut sys.corr] {
             *v = vec![0.0; dim * 8];
         }
@@ -495,56 +500,43 @@ impl FinalSystem {
         ] {
             *v = vec![0.0; 8];
         }
-        sys.ensure_mem(1);
         sys
     }
 
     /// Equilibrates the exact matrix (`kkt.ref_values`) into `kkt.values` and factorises
-    /// it with dynamic regularisation (module docs). False when a value or a pivot is
-    /// not finite.
+    /// it (module docs). False when a value is not finite or a pivot is singular.
     pub fn factor(&mut self, kkt: &mut KktMatrix) -> bool {
         self.factored = false;
         if kkt.ref_values.iter().any(|v| !v.is_finite()) {
             return false;
         }
         self.equilibrate(kkt);
-        if !self.ensure_mem(1) {
-            return false;
-        }
-        let Some(symbolic) = self.symbolic.as_ref() else {
+        let Some(factor) = self.factor.as_mut() else {
             return false;
         };
-        if self.l_values.len() != symbolic.len_val() {
+        factor.values.copy_from_slice(&kkt.values);
+        if !matches!(factor.factor(), FactorOutcome::Ok(_)) {
             return false;
         }
-        let Some((mem, _)) = self.mem.as_mut() else {
+        let Some(parts) = factor.factor_parts() else {
             return false;
         };
-        let pattern = SymbolicSparseColMatRef::new_checked(
-            kkt.dim,
-            kkt.dim,
-            &kkt.col_ptr,
-            None,
-            &kkt.row_idx,
-        );
-        let res = symbolic.factorize_numeric_ldlt::<f64>(
-            &mut self.l_values,
-            SparseColMatRef::new(pattern, &kkt.values),
-            Side::Lower,
-            LdltRegularization {
-                dynamic_regularization_signs: None,
-                dynamic_regularization_delta: PIVOT_DELTA,
-                dynamic_regularization_epsilon: PIVOT_EPS,
-            },
-            Par::Seq,
-            MemStack::new(mem),
-            Spec::<LdltParams, f64>::default(),
-        );
-        if res.is_err() || self.l_values.iter().any(|v| !v.is_finite()) {
+        if parts.l.iter().any(|v| !v.is_finite()) || parts.dinv.iter().any(|v| !v.is_finite()) {
             return false;
         }
         for (v, &p) in self.l_row_val.iter_mut().zip(&self.l_row_pos) {
-            *v = self.l_values[p];
+            *v = parts.l[p];
+        }
+        for (t, b) in self.blocks.iter_mut().enumerate() {
+            *b = parts.block_inverse(t);
+        }
+        if self
+            .blocks
+            .iter()
+            .flatten()
+            .any(|&(a, b, c)| !(a.is_finite() && b.is_finite() && c.is_finite()))
+        {
+            return false;
         }
         for (v, &p) in self.a_row_val.iter_mut().zip(&self.a_row_pos) {
             *v = kkt.values[p];
@@ -553,55 +545,28 @@ impl FinalSystem {
         true
     }
 
-    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided, `nc`
-    /// live columns).
-    fn apply(&mut self, kkt: &KktMatrix, which: Buffer, ld: usize, nc: usize) {
-        let Some(symbolic) = self.symbolic.as_ref() else {
+    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided).
+    fn apply(&mut self, dim: usize, which: Buffer, ld: usize) {
+        let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
             return;
         };
-        let dim = kkt.dim;
         let (src, work) = match which {
             Buffer::Sol => (&self.rhs[..dim * ld], &mut self.sol[..dim * ld]),
             Buffer::Corr => (&self.resid[..dim * ld], &mut self.corr[..dim * ld]),
         };
-        match symbolic.raw() {
-            SymbolicCholeskyRaw::Simplicial(sym) => {
-                pulp::Arch::new().dispatch(TriangularSolves {
-                    l_row_ptr: &self.l_row_ptr,
-                    l_row_col: &self.l_row_col,
-                    l_row_val: &self.l_row_val,
-                    col_ptr: sym.col_ptr(),
-                    row_idx: sym.row_idx(),
-                    values: &self.l_values,
-                    src,
-                    work,
-                    ld,
-                });
-            }
-            SymbolicCholeskyRaw::Supernodal(sym) => {
-                let Some((mem, _)) = self.mem.as_mut() else {
-                    return;
-                };
-                fit(&mut self.colmajor, dim * nc);
-                let cm = &mut self.colmajor[..dim * nc];
-                for i in 0..dim {
-                    for j in 0..nc {
-                        cm[j * dim + i] = src[i * ld + j];
-                    }
-                }
-                SupernodalLdltRef::new(sym, &self.l_values).solve_in_place_with_conj(
-                    Conj::No,
-                    MatMut::from_column_major_slice_mut(cm, dim, nc),
-                    Par::Seq,
-                    MemStack::new(mem),
-                );
-                for i in 0..dim {
-                    for j in 0..nc {
-                        work[i * ld + j] = cm[j * dim + i];
-                    }
-                }
-            }
-        }
+        pulp::Arch::new().dispatch(TriangularSolves {
+            l_row_ptr: &self.l_row_ptr,
+            l_row_col: &self.l_row_col,
+            l_row_val: &self.l_row_val,
+            l_ptr: parts.l_ptr,
+            l_row: parts.l_row,
+            l: parts.l,
+            dinv: parts.dinv,
+            blocks: &self.blocks,
+            src,
+            work,
+            ld,
+        });
     }
 
     /// `resid = c - A y` and the worst backward error over the `nc` columns
@@ -662,7 +627,7 @@ impl FinalSystem {
     pub fn solve(&mut self, kkt: &KktMatrix, cols: Columns<'_>, max_steps: usize, tol: f64) -> f64 {
         let nc = cols.nc;
         let dim = kkt.dim;
-        if !self.factored || !self.ensure_mem(nc) {
+        if !self.factored {
             return f64::INFINITY;
         }
         let ld = nc.div_ceil(8) * 8;
@@ -700,13 +665,13 @@ impl FinalSystem {
                 *m = m.max(v.abs());
             }
         }
-        self.apply(kkt, Buffer::Sol, ld, nc);
+        self.apply(dim, Buffer::Sol, ld);
         let mut err = self.residual(dim, ld, nc);
         for _ in 0..max_steps {
             if err <= tol || !err.is_finite() {
                 break;
             }
-            self.apply(kkt, Buffer::Corr, ld, nc);
+            self.apply(dim, Buffer::Corr, ld);
             for (y, d) in self.sol[..dim * ld].iter_mut().zip(&self.corr) {
                 *y += d;
             }

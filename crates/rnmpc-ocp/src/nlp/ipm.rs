@@ -37,6 +37,7 @@
 
 use std::time::Instant;
 
+use super::final_system::FinalSystem;
 use super::kkt::{FactorOutcome, KktMatrix, NONE, inf_norm};
 use super::problem::{INFINITE_BOUND, Nlp};
 use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, Settings};
@@ -351,6 +352,25 @@ fn structural_pairs(
 }
 
 impl Ipm {
+    /// The final KKT system for the current structure and bounds: its pivot pairs match
+    /// the free variables without finite bounds with equality rows (`final_system`).
+    pub fn final_system(&self) -> FinalSystem {
+        let unbounded: Vec<bool> = self
+            .xf
+            .iter()
+            .map(|&j| !finite_bound(self.x_l_full[j]) && !finite_bound(self.x_u_full[j]))
+            .collect();
+        let equality: Vec<bool> = self
+            .act
+            .iter()
+            .map(|&i| {
+                let (l, u) = (self.g_l_full[i], self.g_u_full[i]);
+                finite_bound(l) && finite_bound(u) && l == u
+            })
+            .collect();
+        FinalSystem::new(&self.kkt, self.nf, &unbounded, &equality)
+    }
+
     /// Builds the workspace from explicit structure data. Bounds only classify
     /// variables (fixed or free) and rows (active or free); they are re-read by
     /// [`Ipm::set_bounds`] before each solve.

@@ -156,9 +156,37 @@ impl KktMatrix {
                 find(r.max(c), r.min(c))
             }
         };
-        let diag_slot: Vec<usize> = (0..dim).map(|i| find(i, i)).collect();
         let hess_slot: Vec<usize> = hess.iter().map(slot_of).collect();
         let jac_slot: Vec<usize> = jac.iter().map(slot_of).collect();
+        let mut kkt = Self::from_pattern(dim, n_primal, col_ptr, row_idx, pivot_pairs)?;
+        kkt.hess_slot = hess_slot;
+        kkt.jac_slot = jac_slot;
+        Ok(kkt)
+    }
+
+    /// A matrix with the given lower-triangle pattern (compressed sparse columns, rows
+    /// sorted, every diagonal entry present) and pivot pairs (as [`KktMatrix::new`]),
+    /// without the Hessian and Jacobian slot maps: values are written wholesale.
+    pub fn from_pattern(
+        dim: usize,
+        n_primal: usize,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        pivot_pairs: &[(usize, usize)],
+    ) -> Result<Self, SolverError> {
+        let find = |r: usize, c: usize| -> usize {
+            let (lo, hi) = (col_ptr[c], col_ptr[c + 1]);
+            match row_idx[lo..hi].binary_search(&r) {
+                Ok(p) => lo + p,
+                Err(_) => NONE,
+            }
+        };
+        let diag_slot: Vec<usize> = (0..dim).map(|i| find(i, i)).collect();
+        if diag_slot.contains(&NONE) {
+            return Err(SolverError::SymbolicFactorization(
+                "a diagonal entry is missing from the KKT pattern".into(),
+            ));
+        }
         let nnz = row_idx.len();
 
         let mut partner = vec![NONE; dim];
@@ -197,8 +225,8 @@ impl KktMatrix {
             row_idx,
             values: vec![0.0; nnz],
             diag_slot,
-            hess_slot,
-            jac_slot,
+            hess_slot: Vec::new(),
+            jac_slot: Vec::new(),
             factor,
             factored: false,
             resid: vec![0.0; dim],
@@ -241,6 +269,30 @@ impl KktMatrix {
         let o = self.factor.numeric(&self.values);
         self.factored = matches!(o, FactorOutcome::Ok(_));
         o
+    }
+
+    /// The factor of the last successful [`KktMatrix::factor`], for solves outside this
+    /// module (`None` unless factorised).
+    pub fn factor_parts(&self) -> Option<FactorParts<'_>> {
+        let f = &self.factor;
+        self.factored.then_some(FactorParts {
+            l_ptr: &f.l_ptr,
+            l_row: &f.l_row,
+            l: &f.l,
+            d: &f.d,
+            dinv: &f.dinv,
+            kind: &f.kind,
+            block: &f.block,
+            off: &f.off,
+        })
+    }
+
+    /// The symbolic structure of the factor: the elimination order `fwd` (node `fwd[i]`
+    /// of `K` is eliminated `i`-th), its inverse, and the strict lower part of `L` by
+    /// columns (`l_ptr`, `l_row`), in the eliminated numbering.
+    pub fn factor_pattern(&self) -> (&[usize], &[usize], &[usize], &[usize]) {
+        let f = &self.factor;
+        (&f.fwd, &f.inv, &f.l_ptr, &f.l_row)
     }
 
     fn raw_solve(&mut self, rhs: &mut [f64]) {
@@ -327,6 +379,39 @@ impl KktMatrix {
             self.corr = denom;
         }
         rel
+    }
+}
+
+/// A read-only view of a numeric factor `P K P' = L D L'` (see the module docs): `L`'s
+/// strict lower part by columns in the eliminated numbering, and `D` with its 2x2
+/// blocks.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FactorParts<'a> {
+    /// Column `j` of `L` holds rows `l_row[l_ptr[j]..l_ptr[j + 1]]` (ascending, `> j`)
+    /// with values `l[..]` alongside.
+    pub l_ptr: &'a [usize],
+    pub l_row: &'a [usize],
+    pub l: &'a [f64],
+    /// `D`'s diagonal, `1 / d_t` of its 1x1 pivots, and the pair state.
+    pub d: &'a [f64],
+    pub dinv: &'a [f64],
+    kind: &'a [u8],
+    block: &'a [bool],
+    off: &'a [f64],
+}
+
+impl FactorParts<'_> {
+    /// The 2x2 block `[[d_t, e], [e, d_{t+1}]]` of `D` that starts at position `t`, as
+    /// its inverse `(i11, i12, i22)`, or `None` when `t` is a 1x1 pivot (or the second
+    /// position of a block).
+    pub fn block_inverse(&self, t: usize) -> Option<(f64, f64, f64)> {
+        if self.kind[t] == PAIR_FIRST && self.block[t] {
+            let (d1, d2, e) = (self.d[t], self.d[t + 1], self.off[t]);
+            let det = d1 * d2 - e * e;
+            Some((d2 / det, -e / det, d1 / det))
+        } else {
+            None
+        }
     }
 }
 

@@ -17,16 +17,18 @@
 //! rows and `D_g[i] = 0` on equality rows. Fixed variables are not unknowns (their
 //! `dx` is 0 and their `r_x` is ignored); rows with two infinite bounds are not in the
 //! system (their `dlambda` is 0). No inertia-correction term is present. At the robot's
-//! converged points `K` has entries up to `1e17` and (near) zero pivots in the pivot-free
-//! ordering of the iteration, so the final system is factorised differently
-//! (`final_system`): symmetric Ruiz equilibration `S K S` with power-of-two scales, an
-//! AMD-ordered `L D L^T` (symbolic structure built once) with tiny pivots replaced
-//! (`|d| <= 1e-8` becomes `+-1e-8`), and iterative refinement against the exact matrix. Solves report the
+//! converged points `K` has entries up to `1e17` and many (near) zero diagonal entries
+//! (covariance entries and states next to equality rows), so the final system is
+//! factorised on its own (`final_system`): symmetric Ruiz equilibration `S K S` with
+//! power-of-two scales, and the iteration's up-looking `L D L^T` with a pivot pair for
+//! every free variable without bounds (1x1 or 2x2 pivots by Bunch and Kaufman's test;
+//! symbolic structure built once), exact with no perturbed pivot. Each solve is checked
+//! against the exact matrix and refined only when above the tolerance. Solves report the
 //! normwise backward error of the equilibrated system,
 //! `||S (b - K x)|| / (||S b|| + ||S K S|| ||S^-1 x||)`; on the robot's robust OCP the
-//! first solve reaches about `6e-8` and one refinement step about `1e-15`
-//! (`tests/solver_robust_ocp.rs`). [`Solver::solve_kkt_columns`] solves many
-//! right-hand sides at once (row-major), [`Solver::solve_kkt`] one.
+//! first solve reaches about `1e-16` (`tests/solver_robust_ocp.rs`).
+//! [`Solver::solve_kkt_columns`] solves many right-hand sides at once (row-major),
+//! [`Solver::solve_kkt`] one.
 //! [`Solver::final_kkt_matrix`] exposes that exact matrix.
 
 use std::io::Write;
@@ -250,7 +252,7 @@ impl Solver {
             settings.max_iter,
             false,
         )?;
-        let final_system = FinalSystem::new(&outer.kkt);
+        let final_system = outer.final_system();
         Ok(Self {
             resto_settings: resto_settings_from(&settings),
             settings,
@@ -357,7 +359,7 @@ impl Solver {
             false,
         )?;
         self.resto = resto;
-        self.final_system = FinalSystem::new(&self.outer.kkt);
+        self.final_system = self.outer.final_system();
         self.r_jac_rows = rjr;
         self.r_jac_cols = rjc;
         self.r_hess_rows = rhr;
@@ -641,7 +643,7 @@ impl Solver {
                 o.assemble(true, true, 0.0, 0.0);
                 // The exact values into `ref_values` (no regularisation here).
                 o.kkt.regularize_constraint_block(o.nf, 0.0);
-                // The equilibrated matrix S K S, factorised with tiny pivots perturbed
+                // The equilibrated matrix S K S, factorised with pivot pairs
                 // (module docs of `final_system`).
                 if !self.final_system.factor(&mut o.kkt) {
                     self.final_kkt = FinalKkt::Unavailable;
