@@ -31,6 +31,8 @@
 //! * [`projection`]: the SDP projection of the step.
 //! * [`exploration`]: seeded, clipped Gaussian exploration.
 //! * [`learner`]: the driver ([`Learner`]) around an approximator.
+//! * [`tied`]: learning in fewer parameters than the approximator has
+//!   ([`TiedParameters`], e.g. a symmetric weight matrix).
 //! * [`lqr`]: a discrete LQR with a quadratic approximator, whose true Q-function is
 //!   known in closed form.
 //!
@@ -47,6 +49,7 @@ pub mod learner;
 pub mod lqr;
 pub mod newton;
 pub mod projection;
+pub mod tied;
 
 pub use approximator::{
     EvaluationFailure, HessianKind, QApproximator, QEvaluation, ValueEvaluation,
@@ -62,3 +65,4 @@ pub use projection::{
     ProjectionFallback, ProjectionOutcome, ProjectionReport, ProjectionSettings, PsdBlock,
     SdpStatus, StepConstraints, StepNorm, project_step,
 };
+pub use tied::{TiedParameters, symmetric_block_tie};

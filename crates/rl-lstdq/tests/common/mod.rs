@@ -6,7 +6,8 @@ use rand_chacha::ChaCha20Rng;
 use rand_distr::StandardNormal;
 use rl_lstdq::lqr::{LqrProblem, QuadraticQ};
 use rl_lstdq::{
-    Learner, LearnerSettings, PsdBlock, RecordOutcome, StepConstraints, Transition, UpdateReport,
+    Learner, LearnerSettings, PsdBlock, QApproximator, RecordOutcome, StepConstraints, Transition,
+    UpdateReport,
 };
 
 /// Double integrator, `n = 2`, `m = 1`, `gamma = 0.9`, noise covariance `w_scale * diag(1, 4)`.
@@ -69,8 +70,8 @@ pub enum Noise {
 
 /// Transitions of one batch: `groups` states `x ~ N(0, I)` (from `rng`), the learner's
 /// explored action, and the successors given by `noise`.
-pub fn collect(
-    learner: &mut Learner<QuadraticQ>,
+pub fn collect<A: QApproximator>(
+    learner: &mut Learner<A>,
     lqr: &LqrProblem,
     rng: &mut ChaCha20Rng,
     groups: usize,
@@ -105,8 +106,8 @@ pub fn collect(
 }
 
 /// Runs `updates` updates; returns the reports. `threads = 0` records sequentially.
-pub fn run(
-    learner: &mut Learner<QuadraticQ>,
+pub fn run<A: QApproximator + Clone + Send>(
+    learner: &mut Learner<A>,
     lqr: &LqrProblem,
     data_seed: u64,
     updates: usize,

@@ -1,0 +1,305 @@
+//! Tied parameters: learning in a reduced parameter vector `phi` whose entries stand for
+//! groups of the approximator's parameters.
+//!
+//! A tie map `t` (length `p`, values in `0..r`, every value used) says that parameter
+//! `i` of the wrapped approximator is `theta_i = phi_{t(i)}`, i.e. `theta = T phi` with
+//! `T_ij = 1` if `t(i) = j`, else 0. By the chain rule
+//!
+//! ```text
+//!   grad_phi Q  = T' grad_theta Q,        (grad_phi Q)_j   = sum_{i: t(i) = j} (grad_theta Q)_i,
+//!   H_phi(Q)    = T' H_theta(Q) T,        (H_phi)_{jl}     = sum_{t(i) = j, t(k) = l} (H_theta)_{ik},
+//! ```
+//!
+//! and the same for `V`. The use in this project: a symmetric weight matrix `M`, whose
+//! entries `M_ab` and `M_ba` are one parameter, since only the symmetric part of `M`
+//! enters a quadratic form `tr(H M Sigma)` with symmetric `H` and `Sigma` (the
+//! antisymmetric directions are exact null directions of the LSTDQ matrix `A`).
+//!
+//! [`TiedParameters::new`] starts from the least-squares reduction of the wrapped
+//! approximator's current `theta`: `phi_j` is the mean of its group (`phi = (T'T)^-1 T'
+//! theta`), and the wrapped approximator is set to `T phi`. Step constraints carry over
+//! ([`TiedParameters::reduce_constraints`]) when every constrained parameter is a group
+//! of its own.
+
+use crate::approximator::{
+    EvaluationFailure, HessianKind, QApproximator, QEvaluation, ValueEvaluation, check_parameters,
+};
+use crate::error::ParameterError;
+use crate::projection::{PsdBlock, StepConstraints};
+
+/// An approximator seen through a tie map (module docs).
+#[derive(Debug, Clone)]
+pub struct TiedParameters<A> {
+    inner: A,
+    /// `tie[i]`: the reduced parameter of the wrapped parameter `i`.
+    tie: Vec<usize>,
+    /// For each reduced parameter, the first wrapped parameter of its group.
+    first: Vec<usize>,
+    /// `phi`.
+    reduced: Vec<f64>,
+    /// `T phi` (scratch, length `p`).
+    full: Vec<f64>,
+}
+
+impl<A: QApproximator> TiedParameters<A> {
+    /// Wraps `inner` with the tie map `tie` (module docs), starting from the group means
+    /// of its current parameters.
+    ///
+    /// # Errors
+    /// [`ParameterError::WrongLength`] if `tie` does not have one entry per parameter of
+    /// `inner`, [`ParameterError::Rejected`] if a reduced index is unused or `inner`
+    /// rejects the group means.
+    pub fn new(mut inner: A, tie: Vec<usize>) -> Result<Self, ParameterError> {
+        let p = inner.num_parameters();
+        if tie.len() != p {
+            return Err(ParameterError::WrongLength {
+                expected: p,
+                found: tie.len(),
+            });
+        }
+        let r = tie.iter().map(|&j| j + 1).max().unwrap_or(0);
+        let mut first = vec![usize::MAX; r];
+        let mut count = vec![0usize; r];
+        let mut sum = vec![0.0; r];
+        for (i, (&j, &v)) in tie.iter().zip(inner.parameters()).enumerate() {
+            if first[j] == usize::MAX {
+                first[j] = i;
+            }
+            count[j] += 1;
+            sum[j] += v;
+        }
+        if let Some(j) = count.iter().position(|&c| c == 0) {
+            return Err(ParameterError::Rejected(format!(
+                "tie map: reduced parameter {j} stands for no parameter"
+            )));
+        }
+        let reduced: Vec<f64> = sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect();
+        let full: Vec<f64> = tie.iter().map(|&j| reduced[j]).collect();
+        inner.set_parameters(&full)?;
+        Ok(Self {
+            inner,
+            tie,
+            first,
+            reduced,
+            full,
+        })
+    }
+
+    /// No tie: `phi = theta`.
+    ///
+    /// # Errors
+    /// As [`TiedParameters::new`] (only if `inner` rejects its own parameters).
+    pub fn identity(inner: A) -> Result<Self, ParameterError> {
+        let p = inner.num_parameters();
+        Self::new(inner, (0..p).collect())
+    }
+
+    /// The wrapped approximator.
+    pub fn inner(&self) -> &A {
+        &self.inner
+    }
+
+    /// The wrapped approximator, mutable (changing its parameters directly desynchronises
+    /// `phi`: use [`QApproximator::set_parameters`] instead).
+    pub fn inner_mut(&mut self) -> &mut A {
+        &mut self.inner
+    }
+
+    /// The tie map.
+    pub fn tie(&self) -> &[usize] {
+        &self.tie
+    }
+
+    /// `theta = T phi` for a reduced vector (or `T d` for a reduced step).
+    ///
+    /// # Errors
+    /// [`ParameterError::WrongLength`] for a vector of the wrong length.
+    pub fn expand(&self, phi: &[f64]) -> Result<Vec<f64>, ParameterError> {
+        if phi.len() != self.reduced.len() {
+            return Err(ParameterError::WrongLength {
+                expected: self.reduced.len(),
+                found: phi.len(),
+            });
+        }
+        Ok(self.tie.iter().map(|&j| phi[j]).collect())
+    }
+
+    /// Step constraints on the wrapped parameters, as constraints on `phi`.
+    ///
+    /// # Errors
+    /// [`ParameterError::Rejected`] if a constrained parameter shares its group with
+    /// another parameter (its constraint would bind the whole group), or an index is
+    /// out of range.
+    pub fn reduce_constraints(
+        &self,
+        constraints: &StepConstraints,
+    ) -> Result<StepConstraints, ParameterError> {
+        let mut count = vec![0usize; self.reduced.len()];
+        for &j in &self.tie {
+            count[j] += 1;
+        }
+        let map = |i: usize| -> Result<usize, ParameterError> {
+            let j = *self.tie.get(i).ok_or_else(|| {
+                ParameterError::Rejected(format!("constraint on parameter {i}: out of range"))
+            })?;
+            if count[j] != 1 {
+                return Err(ParameterError::Rejected(format!(
+                    "constraint on parameter {i}, which is tied to others"
+                )));
+            }
+            Ok(j)
+        };
+        let psd_blocks = constraints
+            .psd_blocks
+            .iter()
+            .map(|b| {
+                Ok(PsdBlock {
+                    size: b.size,
+                    indices: b
+                        .indices
+                        .iter()
+                        .map(|&i| map(i))
+                        .collect::<Result<_, _>>()?,
+                })
+            })
+            .collect::<Result<_, ParameterError>>()?;
+        let nonnegative = constraints
+            .nonnegative
+            .iter()
+            .map(|&i| map(i))
+            .collect::<Result<_, _>>()?;
+        Ok(StepConstraints {
+            psd_blocks,
+            nonnegative,
+        })
+    }
+
+    /// `T' g` of a wrapped gradient.
+    fn reduce_gradient(&self, g: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.reduced.len()];
+        for (&j, &v) in self.tie.iter().zip(g) {
+            out[j] += v;
+        }
+        out
+    }
+
+    /// `T' H T` of a wrapped row-major Hessian (empty stays empty).
+    fn reduce_hessian(&self, h: &[f64]) -> Vec<f64> {
+        let (p, r) = (self.tie.len(), self.reduced.len());
+        if h.is_empty() {
+            return Vec::new();
+        }
+        let mut out = vec![0.0; r * r];
+        for i in 0..p {
+            let row = &mut out[self.tie[i] * r..(self.tie[i] + 1) * r];
+            for (&l, &v) in self.tie.iter().zip(&h[i * p..(i + 1) * p]) {
+                row[l] += v;
+            }
+        }
+        out
+    }
+}
+
+impl<A: QApproximator> QApproximator for TiedParameters<A> {
+    fn num_parameters(&self) -> usize {
+        self.reduced.len()
+    }
+
+    fn state_dim(&self) -> usize {
+        self.inner.state_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.inner.action_dim()
+    }
+
+    fn parameters(&self) -> &[f64] {
+        &self.reduced
+    }
+
+    fn set_parameters(&mut self, phi: &[f64]) -> Result<(), ParameterError> {
+        check_parameters(phi, self.reduced.len())?;
+        for (t, &j) in self.full.iter_mut().zip(&self.tie) {
+            *t = phi[j];
+        }
+        self.inner.set_parameters(&self.full)?;
+        self.reduced.copy_from_slice(phi);
+        Ok(())
+    }
+
+    fn discount(&self) -> f64 {
+        self.inner.discount()
+    }
+
+    fn action_lower_bounds(&self) -> &[f64] {
+        self.inner.action_lower_bounds()
+    }
+
+    fn action_upper_bounds(&self) -> &[f64] {
+        self.inner.action_upper_bounds()
+    }
+
+    fn supports_hessian(&self, kind: HessianKind) -> bool {
+        self.inner.supports_hessian(kind)
+    }
+
+    fn evaluate_v(&mut self, state: &[f64]) -> Result<ValueEvaluation, EvaluationFailure> {
+        let mut e = self.inner.evaluate_v(state)?;
+        e.gradient = self.reduce_gradient(&e.gradient);
+        Ok(e)
+    }
+
+    fn evaluate_q(
+        &mut self,
+        state: &[f64],
+        action: &[f64],
+        hessian: HessianKind,
+    ) -> Result<QEvaluation, EvaluationFailure> {
+        let mut e = self.inner.evaluate_q(state, action, hessian)?;
+        e.gradient = self.reduce_gradient(&e.gradient);
+        e.hessian = self.reduce_hessian(&e.hessian);
+        Ok(e)
+    }
+}
+
+impl<A> TiedParameters<A> {
+    /// The first wrapped parameter of each group (e.g. to name a reduced parameter).
+    pub fn representatives(&self) -> &[usize] {
+        &self.first
+    }
+}
+
+/// The tie map of a symmetric `n x n` matrix stored row-major at `theta[first..first +
+/// n^2]` inside `p` parameters: `M_ab` and `M_ba` share one reduced parameter, every
+/// other parameter is its own. Reduced parameters keep the order of their first member,
+/// so the matrix's `n (n + 1) / 2` come first in place and the rest follow shifted.
+pub fn symmetric_block_tie(p: usize, first: usize, n: usize) -> Vec<usize> {
+    let mut tie = vec![usize::MAX; p];
+    let mut next = 0;
+    for i in 0..p {
+        if tie[i] != usize::MAX {
+            continue;
+        }
+        tie[i] = next;
+        if i >= first && i < first + n * n {
+            let (a, b) = ((i - first) / n, (i - first) % n);
+            if a < b {
+                tie[first + b * n + a] = next;
+            }
+        }
+        next += 1;
+    }
+    tie
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn symmetric_tie_of_a_3x3_block() {
+        // [x | M (3x3) | y]
+        let t = symmetric_block_tie(11, 1, 3);
+        assert_eq!(t, vec![0, 1, 2, 3, 2, 4, 5, 3, 5, 6, 7]);
+    }
+}
