@@ -78,13 +78,18 @@ pub struct CheckpointConfig {
     pub seed: u64,
     /// The trust region.
     pub max_step_norm: Option<f64>,
+    /// Whether `M` was learned as a symmetric matrix (72 parameters; older checkpoints,
+    /// without the field, were not).
+    #[serde(default)]
+    pub symmetric_m: bool,
 }
 
 /// [`rl_lstdq::LearnerState`] as stored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LearnerCheckpoint {
-    /// Current `theta` (canonical order).
+    /// The learner's current parameters: `theta` in the canonical order, or with
+    /// `symmetric_m` the reduced vector (`M`'s upper triangle in place of `M`).
     pub theta: Vec<f64>,
     /// Updates done.
     pub updates: usize,
@@ -488,6 +493,7 @@ impl CheckpointConfig {
             hessian: config.hessian,
             seed: scenario.seeds.base,
             max_step_norm: config.max_step_norm,
+            symmetric_m: config.symmetric_m,
         }
     }
 }
@@ -548,6 +554,13 @@ impl LearningCheckpoint {
                 "max_step_norm",
                 format!("{:?}", c.max_step_norm),
                 format!("{:?}", mine.max_step_norm),
+            );
+        }
+        if c.symmetric_m != mine.symmetric_m {
+            return differs(
+                "symmetric_m",
+                c.symmetric_m.to_string(),
+                mine.symmetric_m.to_string(),
             );
         }
         let hash = scenario_hash(scenario);

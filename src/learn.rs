@@ -27,8 +27,8 @@ use std::time::Instant;
 
 use rl_lstdq::{
     EvaluationFailure, HessianKind, Learner, LearnerSettings, ParameterError, ProjectionOutcome,
-    PsdBlock, QApproximator, QEvaluation, StepConstraints, Transition, UpdateReport,
-    ValueEvaluation,
+    PsdBlock, QApproximator, QEvaluation, StepConstraints, TiedParameters, Transition,
+    UpdateReport, ValueEvaluation, symmetric_block_tie,
 };
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_ocp::ocp::ThetaLayout;
@@ -237,6 +237,9 @@ pub struct LearnOptions {
     pub step_size: Option<f64>,
     /// Trust-region override.
     pub max_step_norm: Option<f64>,
+    /// Learn `M` as a symmetric matrix ([`LearningConfig::symmetric_m`]); with `resume`,
+    /// false means the checkpoint's choice.
+    pub symmetric_m: bool,
     /// Start a new run from this theta (e.g. a `theta_NNN.ron`) instead of the scenario's.
     pub theta: Option<PathBuf>,
     /// Number of the first update (to continue a checkpoint's numbering when starting
@@ -298,6 +301,12 @@ pub struct LearningConfig {
     pub theta: Option<Vec<f64>>,
     /// The trust region of the step (`None`: no limit).
     pub max_step_norm: Option<f64>,
+    /// Learn `M` as a symmetric matrix: `M_ab` and `M_ba` are one parameter
+    /// ([`rl_lstdq::TiedParameters`]; 72 parameters for the robot instead of 75). Only
+    /// the symmetric part of `M` enters the cost `tr(l_xx M Sigma)`, so the three
+    /// antisymmetric directions are null directions of `A`. Outputs stay in the
+    /// canonical order (with `M` symmetric).
+    pub symmetric_m: bool,
 }
 
 impl LearningConfig {
@@ -309,6 +318,7 @@ impl LearningConfig {
             step_size: scenario.learning.step_size,
             theta: None,
             max_step_norm: scenario.learning.max_step_norm,
+            symmetric_m: false,
         }
     }
 }
@@ -366,7 +376,7 @@ pub fn run_learning(
 
 /// The state of a run, for [`LearningCheckpoint`].
 struct Loop<'a> {
-    learner: &'a Learner<RobotQ>,
+    learner: &'a Learner<RobotLearnerQ>,
     laps: &'a LapRecorder,
     plan: &'a FallbackPlan,
     plant: &'a wmr_sim::plant::Plant,
@@ -381,7 +391,7 @@ fn checkpoint_of(
     first_update: usize,
     l: &Loop<'_>,
 ) -> Result<LearningCheckpoint, AppError> {
-    let controller = l.learner.approximator().controller();
+    let controller = l.learner.approximator().inner().controller();
     Ok(LearningCheckpoint {
         format: CHECKPOINT_FORMAT,
         scenario_hash: scenario_hash(scenario),
@@ -399,7 +409,7 @@ fn checkpoint_of(
         },
         fallback_plan: l.plan.inputs(),
         policy_failures: l.policy_failures,
-        failed_solves: l.learner.approximator().failed_solves,
+        failed_solves: l.learner.approximator().inner().failed_solves,
         policy: WorkspaceCheckpoint::from_memory(&controller.warm_memory(false)),
         action_value: WorkspaceCheckpoint::from_memory(&controller.warm_memory(true)),
     })
@@ -442,13 +452,28 @@ pub fn run_learning_resumable(
             })?;
     }
     let layout = approx.controller().ocp().layout().theta;
+    let tie = if config.symmetric_m {
+        symmetric_block_tie(layout.len(), layout.m(), layout.nx)
+    } else {
+        (0..layout.len()).collect()
+    };
+    let approx = TiedParameters::new(approx, tie).map_err(|e| AppError::Argument {
+        argument: "initial theta".into(),
+        reason: e.to_string(),
+    })?;
+    let constraints = approx
+        .reduce_constraints(&robot_constraints(&layout))
+        .map_err(|e| AppError::Argument {
+            argument: "learning settings".into(),
+            reason: e.to_string(),
+        })?;
     let settings = LearnerSettings {
         step_size: config.step_size,
         hessian: match config.hessian {
             HessianChoice::Exact => HessianKind::Exact,
             HessianChoice::Paper => HessianKind::Approximate,
         },
-        constraints: robot_constraints(&layout),
+        constraints,
         exploration_std: scenario.learning.exploration_std.to_vec(),
         seed: scenario.seeds.base,
         batch_size: scenario.learning.batch_size,
@@ -502,7 +527,7 @@ pub fn run_learning_resumable(
         let acted = learner.act(&s, &mut a).map_err(learner_error)?;
         let ok = acted.is_ok();
         if ok {
-            plan.keep(learner.approximator().controller());
+            plan.keep(learner.approximator().inner().controller());
         } else {
             run.policy_failures += 1;
             a = plan.next(scenario, reference.input(k)).0;
@@ -534,6 +559,7 @@ pub fn run_learning_resumable(
         x = next;
         if learner.batch_is_full() {
             let report = learner.update().map_err(learner_error)?;
+            let report = canonical_report(learner.approximator(), report)?;
             let checkpoint = checkpoint_of(
                 scenario,
                 config,
@@ -556,19 +582,40 @@ pub fn run_learning_resumable(
     }
     run.laps = laps.laps().to_vec();
     run.dropped = learner.dropped_total();
-    let controller = learner.approximator().controller();
+    let controller = learner.approximator().inner().controller();
     run.policy_solves = controller.policy_counts().total();
     run.policy_failed_solves = controller.policy_counts().failed;
     run.q_solves = controller.q_counts().total();
     run.q_failed_solves = controller.q_counts().failed;
-    run.theta = learner.theta().to_vec();
+    run.theta = learner.approximator().inner().parameters().to_vec();
     Ok(run)
+}
+
+/// The learner's approximator: the robot's `Q` seen through the parameter ties of
+/// [`LearningConfig::symmetric_m`] (no tie otherwise).
+pub type RobotLearnerQ = TiedParameters<RobotQ>;
+
+/// An update report with its parameter vectors and steps in the canonical order
+/// (`theta = T phi`, `d_theta = T d_phi`; the identity without ties).
+fn canonical_report(q: &RobotLearnerQ, mut r: UpdateReport) -> Result<UpdateReport, AppError> {
+    let expand = |v: &[f64]| {
+        q.expand(v).map_err(|e| AppError::Argument {
+            argument: "learner".into(),
+            reason: e.to_string(),
+        })
+    };
+    r.theta_before = expand(&r.theta_before)?;
+    r.theta_after = expand(&r.theta_after)?;
+    r.newton_step = expand(&r.newton_step)?;
+    r.projection.step_before = expand(&r.projection.step_before)?;
+    r.projection.step_after = expand(&r.projection.step_after)?;
+    Ok(r)
 }
 
 /// Puts the checkpoint's state into a freshly built run.
 fn restore(
     c: &LearningCheckpoint,
-    learner: &mut Learner<RobotQ>,
+    learner: &mut Learner<RobotLearnerQ>,
     plant: &mut wmr_sim::plant::Plant,
     laps: &mut LapRecorder,
     plan: &mut FallbackPlan,
@@ -581,7 +628,7 @@ fn restore(
     learner
         .restore_state(&c.learner.to_state(p))
         .map_err(|e| resume("learner", e.to_string()))?;
-    let q = learner.approximator_mut();
+    let q = learner.approximator_mut().inner_mut();
     q.failed_solves = c.failed_solves;
     q.controller
         .restore_warm_memory(false, &c.policy.to_memory())
@@ -767,6 +814,7 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
     if let Some(a) = options.step_size.or(of_checkpoint.map(|c| c.step_size)) {
         config.step_size = a;
     }
+    config.symmetric_m = options.symmetric_m || of_checkpoint.is_some_and(|c| c.symmetric_m);
     match (options.max_step_norm, of_checkpoint) {
         (Some(r), _) => config.max_step_norm = Some(r),
         (None, Some(c)) => config.max_step_norm = c.max_step_norm,

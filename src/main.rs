@@ -117,6 +117,10 @@ enum Command {
         /// Trust region: the step's Euclidean norm at most this (default: the scenario's).
         #[arg(long)]
         max_step: Option<f64>,
+        /// Learn M as a symmetric matrix (M_ab and M_ba one parameter: 72 instead of 75;
+        /// outputs stay in the canonical order). With --resume, the checkpoint's choice.
+        #[arg(long)]
+        symmetric_m: bool,
         /// Start from this theta (e.g. a checkpoint theta_NNN.ron).
         #[arg(long)]
         theta: Option<PathBuf>,
@@ -267,6 +271,7 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             seed,
             alpha,
             max_step,
+            symmetric_m,
             theta,
             first_update,
             resume,
@@ -282,6 +287,7 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
                 seed,
                 step_size: alpha,
                 max_step_norm: max_step,
+                symmetric_m,
                 theta,
                 first_update,
                 resume,

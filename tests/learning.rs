@@ -1,7 +1,8 @@
 //! The closed-loop learner on the robot: one update (batches of 100 recorded transitions;
 //! 115 steps leave room for dropped ones) moves theta, the
 //! projected step keeps `Lambda` PSD and `sigma >= 0`, with the exact and with the
-//! paper's Hessian; the same seed gives the same theta, bit for bit.
+//! paper's Hessian; the same seed gives the same theta, bit for bit; a symmetric `M`
+//! stays symmetric and removes `A`'s antisymmetric null directions.
 
 use rl_rnmpc::learn::{LearnOptions, learn};
 use rnmpc_model::linalg::symmetric_eigenvalues;
@@ -16,6 +17,7 @@ fn options(hessian: HessianChoice, alpha: f64, out: &str) -> LearnOptions {
         seed: None,
         step_size: Some(alpha),
         max_step_norm: None,
+        symmetric_m: false,
         theta: None,
         first_update: 0,
         resume: None,
@@ -93,4 +95,33 @@ fn same_seed_same_theta_bit_for_bit() {
     .unwrap();
     assert_eq!(a.theta, b.theta);
     assert_eq!(a.lap_costs, b.lap_costs);
+}
+
+#[test]
+fn a_symmetric_m_stays_symmetric_and_leaves_one_null_direction() {
+    let mut o = options(HessianChoice::Exact, 1e-2, "rl-rnmpc-learning-symmetric-m");
+    o.symmetric_m = true;
+    let summary = learn(&o).unwrap();
+    let u = &summary.updates[0];
+    // reported in the canonical order, with M symmetric
+    assert_eq!(u.theta_after.len(), 75);
+    let m = &u.theta_after[..9];
+    for a in 0..3 {
+        for b in 0..3 {
+            assert_eq!(m[a * 3 + b], m[b * 3 + a], "M is not symmetric: {m:?}");
+        }
+    }
+    assert!(m.iter().any(|v| *v != 0.0), "M did not move");
+    check_feasible(&u.theta_after);
+    // 72 parameters: sigma_1 sees no active constraint, the antisymmetric part of M is
+    // gone (75 parameters: rank 71)
+    assert_eq!(u.conditioning.numerical_rank, 71);
+    // the checkpoint records the choice: resuming without it would be refused
+    let dir = std::env::temp_dir().join("rl-rnmpc-learning-symmetric-m");
+    let text = std::fs::read_to_string(dir.join("checkpoint_000.ron")).unwrap();
+    assert!(
+        text.contains("symmetric_m: true"),
+        "{}",
+        &text[..400.min(text.len())]
+    );
 }

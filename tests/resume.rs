@@ -379,6 +379,9 @@ fn a_checkpoint_of_another_run_is_refused_naming_the_mismatch() {
     let mut c2 = c.clone();
     c2.transitions = 80;
     assert!(refused(&cp, &s, &c2).contains("`transitions`"));
+    let mut c2 = c.clone();
+    c2.symmetric_m = true;
+    assert!(refused(&cp, &s, &c2).contains("`symmetric_m`"));
     // Another scenario: batch size, noise.
     let mut other = s.clone();
     other.learning.batch_size = 25;
@@ -440,6 +443,7 @@ fn a_damaged_checkpoint_file_is_an_error_not_a_panic() {
         seed: None,
         step_size: None,
         max_step_norm: None,
+        symmetric_m: false,
         theta,
         first_update: 0,
         resume: Some(resume.to_path_buf()),
@@ -476,6 +480,7 @@ fn the_cli_continues_learning_csv_theta_files_and_laps() {
         seed: None,
         step_size: None,
         max_step_norm: None,
+        symmetric_m: false,
         theta: None,
         first_update: 0,
         resume,

@@ -174,26 +174,40 @@ impl<A: QApproximator> TiedParameters<A> {
         })
     }
 
-    /// `T' g` of a wrapped gradient.
+    /// `T' g` of a wrapped gradient. Each sum starts from its group's first member, so
+    /// an untied parameter is copied exactly (no `0 + v`, which would turn `-0.0` into
+    /// `0.0`): under the identity tie the learner's arithmetic is bit for bit the
+    /// unwrapped one.
     fn reduce_gradient(&self, g: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; self.reduced.len()];
-        for (&j, &v) in self.tie.iter().zip(g) {
-            out[j] += v;
+        let mut out: Vec<f64> = self.first.iter().map(|&i| g[i]).collect();
+        for (i, (&j, &v)) in self.tie.iter().zip(g).enumerate() {
+            if i != self.first[j] {
+                out[j] += v;
+            }
         }
         out
     }
 
-    /// `T' H T` of a wrapped row-major Hessian (empty stays empty).
+    /// `T' H T` of a wrapped row-major Hessian (empty stays empty), each sum started from
+    /// its first member as in [`TiedParameters::reduce_gradient`].
     fn reduce_hessian(&self, h: &[f64]) -> Vec<f64> {
         let (p, r) = (self.tie.len(), self.reduced.len());
         if h.is_empty() {
             return Vec::new();
         }
         let mut out = vec![0.0; r * r];
+        for (j, &fj) in self.first.iter().enumerate() {
+            for (l, &fl) in self.first.iter().enumerate() {
+                out[j * r + l] = h[fj * p + fl];
+            }
+        }
         for i in 0..p {
-            let row = &mut out[self.tie[i] * r..(self.tie[i] + 1) * r];
-            for (&l, &v) in self.tie.iter().zip(&h[i * p..(i + 1) * p]) {
-                row[l] += v;
+            let (j, head_i) = (self.tie[i], self.first[self.tie[i]] == i);
+            let row = &mut out[j * r..(j + 1) * r];
+            for (k, (&l, &v)) in self.tie.iter().zip(&h[i * p..(i + 1) * p]).enumerate() {
+                if !(head_i && self.first[l] == k) {
+                    row[l] += v;
+                }
             }
         }
         out
