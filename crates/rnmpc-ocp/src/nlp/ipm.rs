@@ -888,9 +888,8 @@ impl Ipm {
         }
     }
 
-    /// Solves the full (slack-including) system for right-hand sides `rx, rs, rg`
-    /// into `dx, ds, dy` (or the SOC buffers). False when the solve is unusable.
-    fn solve_full(&mut self, set: &Settings, soc: bool) -> bool {
+    /// `rhs <- [rx ; rg + D_s rs]`, the reduced right-hand side of the full system.
+    fn reduced_rhs(&mut self) {
         let nf = self.nf;
         self.rhs[..nf].copy_from_slice(&self.rx);
         for k in 0..self.ma {
@@ -901,18 +900,11 @@ impl Ipm {
                     self.rs[k] * self.dfac[k]
                 };
         }
-        let t = Instant::now();
-        let rel = self.kkt.solve_refined(
-            &self.rhs,
-            &mut self.sol,
-            set.max_refinement_steps,
-            REFINEMENT_TOL,
-        );
-        self.stats.time_factorization += t.elapsed().as_secs_f64();
-        self.last_rel = rel;
-        if !rel.is_finite() || rel > 1e-5 || self.sol.iter().any(|v| !v.is_finite()) {
-            return false;
-        }
+    }
+
+    /// `dx, ds, dy` from the reduced solution `sol` (or the SOC buffers).
+    fn recover_full(&mut self, soc: bool) {
+        let nf = self.nf;
         let (dx, ds, dy) = if soc {
             (&mut self.dx_c, &mut self.ds_c, &mut self.dy_c)
         } else {
@@ -927,6 +919,40 @@ impl Ipm {
                 self.dfac[k] * (self.rs[k] + dy[k])
             };
         }
+    }
+
+    /// [`Ipm::solve_full`] of a probing direction: one solve, no residual check or
+    /// refinement (IPOPT's `allow_inexact`). False when the factor is unusable or the
+    /// solution is not finite.
+    fn solve_full_inexact(&mut self) -> bool {
+        self.reduced_rhs();
+        let t = Instant::now();
+        let ok = self.kkt.solve_unrefined(&self.rhs, &mut self.sol);
+        self.stats.time_factorization += t.elapsed().as_secs_f64();
+        if !ok || self.sol.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.recover_full(false);
+        true
+    }
+
+    /// Solves the full (slack-including) system for right-hand sides `rx, rs, rg`
+    /// into `dx, ds, dy` (or the SOC buffers). False when the solve is unusable.
+    fn solve_full(&mut self, set: &Settings, soc: bool) -> bool {
+        self.reduced_rhs();
+        let t = Instant::now();
+        let rel = self.kkt.solve_refined(
+            &self.rhs,
+            &mut self.sol,
+            set.max_refinement_steps,
+            REFINEMENT_TOL,
+        );
+        self.stats.time_factorization += t.elapsed().as_secs_f64();
+        self.last_rel = rel;
+        if !rel.is_finite() || rel > 1e-5 || self.sol.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.recover_full(soc);
         true
     }
 
@@ -1069,7 +1095,11 @@ impl Ipm {
     /// including the bound multipliers.
     /// Needs `jty` fresh: every caller runs in an iteration after [`Ipm::errors`], which
     /// computes it, with `y` and the Jacobian unchanged since.
-    fn compute_direction(&mut self, mu: f64, set: &Settings) -> bool {
+    ///
+    /// `inexact` (the mu oracles' probing directions, IPOPT's `allow_inexact`): one solve
+    /// with the current factor, without the residual check, refinement or
+    /// refactorisation; the step's direction, taken afterwards, has them all.
+    fn compute_direction(&mut self, mu: f64, set: &Settings, inexact: bool) -> bool {
         let kd = KAPPA_D * mu;
         for j in 0..self.nf {
             let mut r = self.grad[j] + self.jty[j];
@@ -1107,6 +1137,13 @@ impl Ipm {
                 }
             }
             self.rs[k] = -r;
+        }
+        if inexact {
+            if !self.solve_full_inexact() {
+                return false;
+            }
+            self.bound_mult_steps(mu);
+            return true;
         }
         // IPOPT's "pretend singular": a Newton system that refinement cannot solve to
         // PRETEND_SINGULAR_REL is refactorised with a larger delta_w
@@ -1594,7 +1631,7 @@ impl Ipm {
 
     /// Mehrotra's probing: `sigma = (mu_aff / avg)^3` from the affine-scaling step.
     fn probing_sigma(&mut self, set: &Settings, avg: f64) -> Option<f64> {
-        if !self.compute_direction(0.0, set) {
+        if !self.compute_direction(0.0, set, true) {
             return None;
         }
         let ap = self.ftb_primal(1.0, &self.dx, &self.ds);
@@ -1699,11 +1736,11 @@ impl Ipm {
         const SIGMA_MIN: f64 = 1e-6;
         const SECTION_TOL: f64 = 1e-2;
         const MAX_SECTION_STEPS: usize = 8;
-        if !self.compute_direction(0.0, set) {
+        if !self.compute_direction(0.0, set, true) {
             return None;
         }
         self.store_direction(false);
-        if !self.compute_direction(avg, set) {
+        if !self.compute_direction(avg, set, true) {
             return None;
         }
         self.store_direction(true);
@@ -2074,7 +2111,7 @@ impl Ipm {
                     }
                 }
             }
-            if !self.compute_direction(self.mu, set) {
+            if !self.compute_direction(self.mu, set, false) {
                 return RunEnd::NeedRestoration;
             }
             if !self.line_search(prob, set) {

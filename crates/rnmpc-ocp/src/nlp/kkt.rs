@@ -295,6 +295,17 @@ impl KktMatrix {
         (&f.fwd, &f.inv, &f.l_ptr, &f.l_row)
     }
 
+    /// `sol <- K^-1 rhs` with the factor alone: no residual, no refinement (the mu
+    /// oracles' probing directions). False when the factor is unusable.
+    pub fn solve_unrefined(&mut self, rhs: &[f64], sol: &mut [f64]) -> bool {
+        if !self.factored {
+            return false;
+        }
+        sol.copy_from_slice(rhs);
+        self.raw_solve(sol);
+        true
+    }
+
     fn raw_solve(&mut self, rhs: &mut [f64]) {
         self.factor.solve_in_place(rhs);
     }
@@ -436,8 +447,11 @@ struct Factor {
     rp_col: Vec<usize>,
     rp_pos: Vec<usize>,
     d: Vec<f64>,
-    /// `1 / d_j` of every 1x1 pivot (a multiplication in the later rows and the solves
-    /// instead of a division).
+    /// `1 / d_j` of every 1x1 pivot, for the final system's block `D` solve (a
+    /// multiplication across its columns). The factorisation itself and [`Factor`]'s
+    /// own solve divide by `d_j`: using the reciprocal there changed rounding enough to
+    /// flip two of the robust OCP's fragile cold starts (`solver_robust_ocp`, k0 = 32
+    /// monotone and k0 = 72 adaptive) from solved to failed.
     dinv: Vec<f64>,
     /// [`SINGLE`] outside pairs, [`PAIR_FIRST`] / [`PAIR_SECOND`] for the positions
     /// `t, t + 1` of a pivot pair (variable, row).
@@ -606,7 +620,7 @@ impl Factor {
                     x[r] -= v * yj;
                 }
                 if self.kind[j] == SINGLE {
-                    let lkj = yj * self.dinv[j];
+                    let lkj = yj / self.d[j];
                     dk -= lkj * yj;
                     self.l[pos] = lkj;
                 } else if second && j == k - 1 {
@@ -624,7 +638,7 @@ impl Factor {
                             inertia.negative += 1;
                         }
                         self.dinv[j] = 1.0 / s11;
-                        let lkj = yj * self.dinv[j];
+                        let lkj = yj / s11;
                         dk -= lkj * yj;
                         self.l[pos] = lkj;
                     } else {
@@ -645,7 +659,7 @@ impl Factor {
                     self.l[pt] = lkt;
                     self.l[pos] = lkj;
                 } else {
-                    let lkj = yj * self.dinv[j];
+                    let lkj = yj / self.d[j];
                     dk -= lkj * yj;
                     self.l[pos] = lkj;
                 }
@@ -717,7 +731,7 @@ impl Factor {
                 y[t + 1] = (d1 * b - e * a) / det;
                 t += 2;
             } else {
-                y[t] *= self.dinv[t];
+                y[t] /= self.d[t];
                 t += 1;
             }
         }
