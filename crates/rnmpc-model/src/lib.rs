@@ -12,6 +12,8 @@
 //!   routines are themselves generic over the scalar, so they nest: the Hessian of a
 //!   function that uses `df/dx` (third derivatives of `f`) is one call
 //!   ([`covariance`] is the case robust MPC needs).
+//! * [`jet`]: second-order jets in a few directions, for models whose Jacobians' first
+//!   and second derivatives are wanted in one pass (the closed-form Hessian of the OCP).
 //! * [`unicycle`], [`tracking`], [`obstacles`]: the wheeled mobile robot's model, the
 //!   quadratic tracking cost and the elliptic obstacle constraints of the reproduction.
 //!
@@ -20,6 +22,7 @@
 
 pub mod ad;
 pub mod covariance;
+pub mod jet;
 pub mod linalg;
 pub mod model;
 pub mod obstacles;

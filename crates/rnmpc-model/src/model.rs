@@ -13,6 +13,7 @@
 //! caller-owned slices and must not allocate.
 
 use crate::Scalar;
+use crate::jet::Jet;
 
 /// Dimensions of a model: states, inputs and disturbances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -59,6 +60,26 @@ pub trait Dynamics {
         jd: &mut [S],
     ) {
         crate::ad::dynamics_jacobians(self, x, u, d, x_next, jx, ju, jd);
+    }
+
+    /// [`Dynamics::jacobians`] evaluated on second-order [`Jet`]s (value, first and
+    /// second derivatives along `N` directions in one pass), if the model provides it:
+    /// returns `false` (and writes nothing) by default, and callers then differentiate
+    /// [`Dynamics::jacobians`] with `HyperDual64` passes instead. A model that writes
+    /// its Jacobians over [`crate::jet::Arithmetic`] overrides this with the same code,
+    /// so that both agree bit for bit.
+    #[allow(clippy::too_many_arguments)] // as `jacobians`
+    fn jacobians_jet<const N: usize>(
+        &self,
+        _x: &[Jet<N>],
+        _u: &[Jet<N>],
+        _d: &[Jet<N>],
+        _x_next: &mut [Jet<N>],
+        _jx: &mut [Jet<N>],
+        _ju: &mut [Jet<N>],
+        _jd: &mut [Jet<N>],
+    ) -> bool {
+        false
     }
 }
 
@@ -110,5 +131,18 @@ pub trait InequalityConstraints {
             hx[j * nx..(j + 1) * nx].copy_from_slice(&row[..nx]);
             hu[j * nu..(j + 1) * nu].copy_from_slice(&row[nx..]);
         }
+    }
+
+    /// [`InequalityConstraints::jacobians`] on second-order [`Jet`]s, if the model
+    /// provides it (see [`Dynamics::jacobians_jet`]); `false` by default.
+    fn jacobians_jet<const N: usize>(
+        &self,
+        _x: &[Jet<N>],
+        _u: &[Jet<N>],
+        _h: &mut [Jet<N>],
+        _hx: &mut [Jet<N>],
+        _hu: &mut [Jet<N>],
+    ) -> bool {
+        false
     }
 }

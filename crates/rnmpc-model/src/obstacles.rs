@@ -9,6 +9,7 @@
 //! so `h_j > 0` inside the ellipse and `h_j <= 0` outside. `h` does not depend on `u`; its
 //! gradient in `x` is `(-2 (px - cx) / rx^2, -2 (py - cy) / ry^2, 0)`.
 
+use crate::jet::{Arithmetic, Jet};
 use crate::{InequalityConstraints, Scalar};
 
 /// An axis-aligned elliptic obstacle.
@@ -56,14 +57,41 @@ impl InequalityConstraints for EllipticObstacles {
         }
     }
 
-    fn jacobians<S: Scalar>(&self, x: &[S], _u: &[S], h: &mut [S], hx: &mut [S], hu: &mut [S]) {
+    fn jacobians<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S], hx: &mut [S], hu: &mut [S]) {
+        self.jacobians_of(x, u, h, hx, hu);
+    }
+
+    fn jacobians_jet<const N: usize>(
+        &self,
+        x: &[Jet<N>],
+        u: &[Jet<N>],
+        h: &mut [Jet<N>],
+        hx: &mut [Jet<N>],
+        hu: &mut [Jet<N>],
+    ) -> bool {
+        self.jacobians_of(x, u, h, hx, hu);
+        true
+    }
+}
+
+impl EllipticObstacles {
+    /// `h` and its gradient over any [`Arithmetic`]: the same code serves
+    /// [`InequalityConstraints::jacobians`] and [`InequalityConstraints::jacobians_jet`].
+    fn jacobians_of<S: Arithmetic>(
+        &self,
+        x: &[S],
+        _u: &[S],
+        h: &mut [S],
+        hx: &mut [S],
+        hu: &mut [S],
+    ) {
         let nx = x.len();
-        hx.fill(S::cst(0.0));
-        hu.fill(S::cst(0.0));
+        hx.fill(S::constant(0.0));
+        hu.fill(S::constant(0.0));
         for (j, ob) in self.obstacles.iter().enumerate() {
             let ex = (x[0] - ob.center[0]) / ob.radii[0];
             let ey = (x[1] - ob.center[1]) / ob.radii[1];
-            h[j] = S::cst(1.0) - ex * ex - ey * ey;
+            h[j] = S::constant(1.0) - ex * ex - ey * ey;
             hx[j * nx] = ex * (-2.0 / ob.radii[0]);
             hx[j * nx + 1] = ey * (-2.0 / ob.radii[1]);
         }

@@ -28,8 +28,10 @@
 //! [`DisturbedUnicycle`] evaluates that form and its hand-written Jacobians (checked
 //! against RK4 and against AD in the tests); with `dC/dpsi = -S`, `dS/dpsi = C`,
 //! `dC/dw' = -Ts (2 sin t_1 + sin t_2)`, `dS/dw' = Ts (2 cos t_1 + cos t_2)` and the chain
-//! rule through `v'` and `w'`.
+//! rule through `v'` and `w'`. The same code runs on [`Jet`]s
+//! ([`Dynamics::jacobians_jet`]): the Jacobians' first and second derivatives in one pass.
 
+use crate::jet::{Arithmetic, Jet};
 use crate::{ContinuousDynamics, Dims, Dynamics, Scalar, rk4_step};
 
 /// Unicycle kinematics `xdot = (v cos psi, v sin psi, omega)` (no disturbance input).
@@ -94,10 +96,42 @@ impl Dynamics for DisturbedUnicycle {
         ju: &mut [S],
         jd: &mut [S],
     ) {
+        self.jacobians_of(x, u, d, x_next, jx, ju, jd);
+    }
+
+    fn jacobians_jet<const N: usize>(
+        &self,
+        x: &[Jet<N>],
+        u: &[Jet<N>],
+        d: &[Jet<N>],
+        x_next: &mut [Jet<N>],
+        jx: &mut [Jet<N>],
+        ju: &mut [Jet<N>],
+        jd: &mut [Jet<N>],
+    ) -> bool {
+        self.jacobians_of(x, u, d, x_next, jx, ju, jd);
+        true
+    }
+}
+
+impl DisturbedUnicycle {
+    /// The hand-written Jacobians over any [`Arithmetic`]: [`Dynamics::jacobians`] for
+    /// a [`Scalar`] and [`Dynamics::jacobians_jet`] for a [`Jet`] run this same code.
+    #[allow(clippy::too_many_arguments)] // as `Dynamics::jacobians`
+    fn jacobians_of<S: Arithmetic>(
+        &self,
+        x: &[S],
+        u: &[S],
+        d: &[S],
+        x_next: &mut [S],
+        jx: &mut [S],
+        ju: &mut [S],
+        jd: &mut [S],
+    ) {
         let h = self.sampling_time;
         let h6 = h / 6.0;
         let t = self.trig(x, u, d);
-        let (v, one, zero) = (u[0], S::cst(1.0), S::cst(0.0));
+        let (v, one, zero) = (u[0], S::constant(1.0), S::constant(0.0));
         x_next[0] = x[0] + t.v_eff * t.c * h6;
         x_next[1] = x[1] + t.v_eff * t.s * h6;
         x_next[2] = x[2] + (t.w_eff + v * d[2]) * h;
@@ -124,7 +158,7 @@ impl Dynamics for DisturbedUnicycle {
         ju[2] = (t.s * dva + t.v_eff * ds_dw * d[1]) * h6;
         ju[3] = t.v_eff * ds_dw * h6;
         ju[4] = (d[1] + d[2]) * h;
-        ju[5] = S::cst(h);
+        ju[5] = S::constant(h);
         // dv'/dd_a = v, dw'/dd_b = v.
         jd[0] = t.c * v * h6;
         jd[1] = t.v_eff * dc_dw * v * h6;
@@ -151,14 +185,14 @@ struct Trig<S> {
 }
 
 impl DisturbedUnicycle {
-    fn trig<S: Scalar>(&self, x: &[S], u: &[S], d: &[S]) -> Trig<S> {
+    fn trig<S: Arithmetic>(&self, x: &[S], u: &[S], d: &[S]) -> Trig<S> {
         let v = u[0];
         let v_eff = v + v * d[0];
         let w_eff = u[1] + v * d[1];
         let half = w_eff * (0.5 * self.sampling_time);
-        let (s0, c0) = x[2].sin_cos();
-        let (s1, c1) = (x[2] + half).sin_cos();
-        let (s2, c2) = (x[2] + half * 2.0).sin_cos();
+        let (s0, c0) = x[2].sine_cosine();
+        let (s1, c1) = (x[2] + half).sine_cosine();
+        let (s2, c2) = (x[2] + half * 2.0).sine_cosine();
         Trig {
             v_eff,
             w_eff,

@@ -800,7 +800,7 @@ where
         let po = param_offsets(nx, nd);
         let zp = max_block + po.len;
         let scratch = Scratch {
-            work: Work::new(nx, nu, nd, nh),
+            work: Work::new(nx, nu, nd, nh, n + 1),
             jac: vec![0.0; max_rows * zp],
             hess: vec![0.0; zp * zp],
             hess2: vec![0.0; zp * zp],
@@ -855,7 +855,7 @@ where
         let mut patterns = Vec::with_capacity(c.layout.horizon + 1);
         let mut dir_rng = SplitMix(0x0d15_ea5e_0bad_f00d);
         let l = &c.layout;
-        let mut work = Work::new(l.nx, l.nu, l.nd, l.nh);
+        let mut work = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
         let mut p = Buf::new();
         for k in 0..=c.layout.horizon {
             let nz = c.block_len(k);

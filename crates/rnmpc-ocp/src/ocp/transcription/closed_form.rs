@@ -40,6 +40,7 @@
 
 use num_dual::{Dual64, HyperDual64};
 use rnmpc_model::covariance::{packed_index, packed_len, unpack_symmetric as unpack};
+use rnmpc_model::jet::Jet;
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
@@ -59,6 +60,12 @@ trait YFunction {
     fn len(&self) -> usize;
     /// The outputs at `y`.
     fn eval<S: Scalar>(&self, y: &[S], out: &mut [S]);
+    /// The outputs on jets (one pass for all directions), if the model provides them
+    /// (`false` otherwise, and nothing written).
+    fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool;
+    /// Appends the inputs other than `y` that the outputs depend on (the cache key of
+    /// [`Work::derivatives`] is `y` and these).
+    fn extra_inputs(&self, key: &mut Vec<f64>);
 }
 
 /// `[f | df/dx | df/du | df/dd]` of stage `k` as a function of `y = (x_k, u_k)`.
@@ -86,6 +93,20 @@ impl<F: Dynamics, L, T, H> YFunction for DynamicsOutputs<'_, F, L, T, H> {
             .model
             .dynamics
             .jacobians(&y[..nx], &y[nx..nx + nu], &d, xn, jx, ju, jd);
+    }
+    fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool {
+        let (nx, nu) = (self.core.layout.nx, self.core.layout.nu);
+        let d: Small<Jet<N>> = self.d.iter().map(|&v| Jet::cst(v)).collect();
+        let (xn, rest) = out.split_at_mut(nx);
+        let (jx, rest) = rest.split_at_mut(nx * nx);
+        let (ju, jd) = rest.split_at_mut(nx * nu);
+        self.core
+            .model
+            .dynamics
+            .jacobians_jet(&y[..nx], &y[nx..nx + nu], &d, xn, jx, ju, jd)
+    }
+    fn extra_inputs(&self, key: &mut Vec<f64>) {
+        key.extend_from_slice(self.d);
     }
 }
 
@@ -119,6 +140,34 @@ impl<F, L, T, H: InequalityConstraints> YFunction for ConstraintOutputs<'_, F, L
             .model
             .constraints
             .jacobians(&y[..nx], &u, h, hx, hu);
+    }
+    fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool {
+        let l = &self.core.layout;
+        let (nx, nu, nh) = (l.nx, l.nu, l.nh);
+        let u: Small<Jet<N>> = if self.k < l.horizon {
+            y[nx..nx + nu].iter().copied().collect()
+        } else {
+            self.held_input().iter().map(|&c| Jet::cst(c)).collect()
+        };
+        let (h, rest) = out.split_at_mut(nh);
+        let (hx, hu) = rest.split_at_mut(nh * nx);
+        self.core
+            .model
+            .constraints
+            .jacobians_jet(&y[..nx], &u, h, hx, hu)
+    }
+    fn extra_inputs(&self, key: &mut Vec<f64>) {
+        if self.k >= self.core.layout.horizon {
+            key.extend_from_slice(self.held_input());
+        }
+    }
+}
+
+impl<F, L, T, H> ConstraintOutputs<'_, F, L, T, H> {
+    /// The terminal input `u_ref_{N-1}` that `h(x_N, u)` is evaluated with.
+    fn held_input(&self) -> &[f64] {
+        let (n, nu) = (self.core.layout.horizon, self.core.layout.nu);
+        &self.core.u_ref[(n - 1) * nu..n * nu]
     }
 }
 
@@ -162,14 +211,104 @@ pub(super) struct Work {
     bvac: Vec<f64>,
     qv: Vec<f64>,
     sba: Vec<f64>,
+    // jet passes for 1 to 4 directions
+    j1: JetBufs<1>,
+    j2: JetBufs<2>,
+    j3: JetBufs<3>,
+    j4: JetBufs<4>,
+    /// The last derivatives of each stage's two functions (slot `2 k` the constraints',
+    /// `2 k + 1` the dynamics'), and the key they were computed for.
+    cache: Vec<Cached>,
+    key: Vec<f64>,
+}
+
+/// Inputs and outputs of one jet pass in `N` directions.
+#[derive(Debug, Clone, Default)]
+struct JetBufs<const N: usize> {
+    y: Vec<Jet<N>>,
+    o: Vec<Jet<N>>,
+}
+
+impl<const N: usize> JetBufs<N> {
+    fn new(ny: usize, len: usize) -> Self {
+        Self {
+            y: vec![Jet::cst(0.0); ny],
+            o: vec![Jet::cst(0.0); len],
+        }
+    }
+}
+
+/// One function's derivatives as [`Work::derivatives`] last computed them: `out`, `d1`
+/// and (if `second`) `d2` in [`Work`]'s layout, for the inputs `key` (`y` and the
+/// function's other inputs, compared bit for bit) and the directions `dirs`.
+#[derive(Debug, Clone, Default)]
+struct Cached {
+    valid: bool,
+    second: bool,
+    key: Vec<f64>,
+    dirs: Vec<usize>,
+    out: Vec<f64>,
+    d1: Vec<f64>,
+    d2: Vec<f64>,
+}
+
+impl Cached {
+    fn new(key: usize, ny: usize, len: usize) -> Self {
+        Self {
+            valid: false,
+            second: false,
+            key: Vec::with_capacity(key),
+            dirs: Vec::with_capacity(ny),
+            out: Vec::with_capacity(len),
+            d1: Vec::with_capacity(ny * len),
+            d2: Vec::with_capacity(packed_len(ny) * len),
+        }
+    }
+}
+
+/// One jet pass of `g` along `dirs` (`N = dirs.len()`): `out`, `d1` and `d2` in
+/// [`Work`]'s layout; `false` if the model has no jet evaluation.
+fn jet_pass<const N: usize, G: YFunction>(
+    g: &G,
+    y: &[f64],
+    dirs: &[usize],
+    bufs: &mut JetBufs<N>,
+    out: &mut [f64],
+    d1: &mut [f64],
+    d2: &mut [f64],
+) -> bool {
+    let len = g.len();
+    let yj = &mut bufs.y[..y.len()];
+    for (j, &v) in yj.iter_mut().zip(y) {
+        *j = Jet::cst(v);
+    }
+    for (i, &a) in dirs.iter().enumerate() {
+        yj[a].g[i] = 1.0;
+    }
+    let oj = &mut bufs.o[..len];
+    if !g.eval_jet(yj, oj) {
+        return false;
+    }
+    for (o, v) in oj.iter().enumerate() {
+        out[o] = v.re;
+        for i in 0..N {
+            d1[i * len + o] = v.g[i];
+            for j in i..N {
+                d2[packed_index(N, i, j) * len + o] = v.h[i][j];
+            }
+        }
+    }
+    true
 }
 
 impl Work {
-    /// Room for a model with `nx, nu, nd` and `nh` constraints.
-    pub fn new(nx: usize, nu: usize, nd: usize, nh: usize) -> Self {
+    /// Room for a model with `nx, nu, nd` and `nh` constraints, and a cache for
+    /// `stages` stages.
+    pub fn new(nx: usize, nu: usize, nd: usize, nh: usize, stages: usize) -> Self {
         let ny = nx + nu;
         let np = packed_len(ny);
         let len = (nx * (1 + nx + nu + nd)).max(nh * (1 + nx + nu));
+        let key = ny + nd.max(nu);
         let z = |n: usize| vec![0.0; n];
         Self {
             y1: vec![Dual64::from_re(0.0); ny],
@@ -202,6 +341,80 @@ impl Work {
             bvac: z(nh * np * nx),
             qv: z(nh * ny),
             sba: z(nx),
+            j1: JetBufs::new(ny, len),
+            j2: JetBufs::new(ny, len),
+            j3: JetBufs::new(ny, len),
+            j4: JetBufs::new(ny, len),
+            cache: vec![Cached::new(key, ny, len); 2 * stages],
+            key: Vec::with_capacity(key),
+        }
+    }
+
+    /// `out`, `d1` and, for [`Order::Second`], `d2` of `g` along `dirs`, for cache slot
+    /// `slot`: reused from the slot when it holds them for the same inputs (bit for bit)
+    /// and directions (the solver evaluates the Jacobian, then the Hessian at the same
+    /// point); otherwise computed, by one jet pass when the model provides jets (which
+    /// gives the second derivatives too), else by `Dual64` ([`Order::First`]) or
+    /// `HyperDual64` passes, and stored in the slot.
+    fn derivatives<G: YFunction>(
+        &mut self,
+        g: &G,
+        y: &[f64],
+        dirs: &[usize],
+        slot: usize,
+        order: Order,
+    ) {
+        let (len, s) = (g.len(), dirs.len());
+        let (n1, n2) = (s * len, packed_len(s) * len);
+        self.key.clear();
+        self.key.extend_from_slice(y);
+        g.extra_inputs(&mut self.key);
+        let c = &self.cache[slot];
+        let hit = c.valid
+            && (c.second || order == Order::First)
+            && c.dirs == dirs
+            && c.key.len() == self.key.len()
+            && c.key
+                .iter()
+                .zip(&self.key)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if hit {
+            self.out[..len].copy_from_slice(&c.out);
+            self.d1[..n1].copy_from_slice(&c.d1);
+            if order == Order::Second {
+                self.d2[..n2].copy_from_slice(&c.d2);
+            }
+            return;
+        }
+        let (out, d1, d2) = (&mut self.out, &mut self.d1, &mut self.d2);
+        let jet = match s {
+            1 => jet_pass(g, y, dirs, &mut self.j1, out, d1, d2),
+            2 => jet_pass(g, y, dirs, &mut self.j2, out, d1, d2),
+            3 => jet_pass(g, y, dirs, &mut self.j3, out, d1, d2),
+            4 => jet_pass(g, y, dirs, &mut self.j4, out, d1, d2),
+            _ => false,
+        };
+        let second = jet || order == Order::Second;
+        if !jet {
+            match order {
+                Order::First => self.first_order(g, y, dirs),
+                Order::Second => self.second_order(g, y, dirs),
+            }
+        }
+        let c = &mut self.cache[slot];
+        c.valid = true;
+        c.second = second;
+        c.key.clear();
+        c.key.extend_from_slice(&self.key);
+        c.dirs.clear();
+        c.dirs.extend_from_slice(dirs);
+        c.out.clear();
+        c.out.extend_from_slice(&self.out[..len]);
+        c.d1.clear();
+        c.d1.extend_from_slice(&self.d1[..n1]);
+        c.d2.clear();
+        if second {
+            c.d2.extend_from_slice(&self.d2[..n2]);
         }
     }
 
@@ -471,10 +684,7 @@ where
         let len = g.len();
         let dirs = &self.patterns[k].constraint_dirs;
         let s = dirs.len();
-        match order {
-            Order::First => work.first_order(&g, y, dirs),
-            Order::Second => work.second_order(&g, y, dirs),
-        }
+        work.derivatives(&g, y, dirs, 2 * k, order);
         let (hx_at, hu_at) = (nh, nh + nh * nx);
         let second = order == Order::Second;
         // h's own derivatives
@@ -646,10 +856,7 @@ where
         let dirs = &self.patterns[k].dynamics_dirs;
         let s = dirs.len();
         let second = order == Order::Second;
-        match order {
-            Order::First => work.first_order(&g, y, dirs),
-            Order::Second => work.second_order(&g, y, dirs),
-        }
+        work.derivatives(&g, y, dirs, 2 * k + 1, order);
         let (jx_at, ju_at, jd_at) = (nx, nx + nx * nx, nx + nx * nx + nx * nu);
         if second && !l.robust() {
             // dynamics rows: -w_f' f_ac
@@ -1025,10 +1232,85 @@ mod tests {
     use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
     use rnmpc_model::unicycle::DisturbedUnicycle;
 
+    /// The robot's jet passes give the `Dual64` and `HyperDual64` passes' numbers bit for
+    /// bit, and the cache returns them for the same inputs and recomputes them for others.
+    #[test]
+    fn jet_passes_equal_dual_passes_and_the_cache_follows_the_inputs() {
+        let ocp = robot_ocp();
+        let c = &ocp.core;
+        let l = &c.layout;
+        let mut p = Buf::new();
+        for k in 0..=l.horizon {
+            c.stage_params(k, &mut p);
+            let ny = c.y_len(k);
+            let y: Vec<f64> = (0..ny).map(|i| 0.3 + 0.17 * i as f64 - 0.05 * k as f64).collect();
+            let po = param_offsets(l.nx, l.nd);
+            let dynamics = DynamicsOutputs {
+                core: c,
+                d: &p[po.dbar..po.dbar + l.nd],
+            };
+            let constraints = ConstraintOutputs { core: c, k };
+            let pat = &c.patterns[k];
+            let mut cases: Vec<(usize, &[usize])> = vec![(2 * k, &pat.constraint_dirs)];
+            if k < l.horizon {
+                cases.push((2 * k + 1, &pat.dynamics_dirs));
+            }
+            for (slot, dirs) in cases {
+                let (s, len) = if slot % 2 == 0 {
+                    (dirs.len(), constraints.len())
+                } else {
+                    (dirs.len(), dynamics.len())
+                };
+                assert!((1..=4).contains(&s), "stage {k}: the robot takes the jet path");
+                let mut reference = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
+                let mut jet = reference.clone();
+                if slot % 2 == 0 {
+                    reference.second_order(&constraints, &y, dirs);
+                    jet.derivatives(&constraints, &y, dirs, slot, Order::First);
+                } else {
+                    reference.second_order(&dynamics, &y, dirs);
+                    jet.derivatives(&dynamics, &y, dirs, slot, Order::First);
+                }
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let (n1, n2) = (s * len, packed_len(s) * len);
+                assert_eq!(bits(&jet.out[..len]), bits(&reference.out[..len]));
+                assert_eq!(bits(&jet.d1[..n1]), bits(&reference.d1[..n1]));
+                assert_eq!(bits(&jet.d2[..n2]), bits(&reference.d2[..n2]));
+                // a hit: the Hessian after the Jacobian at the same point
+                jet.out[..len].fill(0.0);
+                jet.d2[..n2].fill(0.0);
+                let mut y2 = y.clone();
+                if slot % 2 == 0 {
+                    jet.derivatives(&constraints, &y, dirs, slot, Order::Second);
+                } else {
+                    jet.derivatives(&dynamics, &y, dirs, slot, Order::Second);
+                }
+                assert_eq!(bits(&jet.d2[..n2]), bits(&reference.d2[..n2]));
+                assert_eq!(bits(&jet.out[..len]), bits(&reference.out[..len]));
+                // a miss: another point
+                y2[dirs[0]] += 0.25;
+                if slot % 2 == 0 {
+                    reference.second_order(&constraints, &y2, dirs);
+                    jet.derivatives(&constraints, &y2, dirs, slot, Order::Second);
+                } else {
+                    reference.second_order(&dynamics, &y2, dirs);
+                    jet.derivatives(&dynamics, &y2, dirs, slot, Order::Second);
+                }
+                assert_eq!(bits(&jet.d1[..n1]), bits(&reference.d1[..n1]));
+                assert_eq!(bits(&jet.d2[..n2]), bits(&reference.d2[..n2]));
+            }
+        }
+    }
+
     /// The constant-dimension kernels give the run-time ones' results (the robot takes
     /// the constant path everywhere else, so this is what tests the run-time path).
-    #[test]
-    fn fixed_and_runtime_dimensions_agree() {
+    /// A small robust robot OCP with obstacle margins and `Lambda != 0`.
+    fn robot_ocp() -> RobustOcp<
+        DisturbedUnicycle,
+        QuadraticTracking,
+        QuadraticTerminal,
+        EllipticObstacles,
+    > {
         let model = OcpModel {
             dynamics: DisturbedUnicycle::new(0.2),
             stage_cost: QuadraticTracking {
@@ -1068,9 +1350,15 @@ mod tests {
             theta[tl.sigma(k)] = 2.0;
         }
         ocp.set_theta(&theta).unwrap();
+        ocp
+    }
+
+    #[test]
+    fn fixed_and_runtime_dimensions_agree() {
+        let ocp = robot_ocp();
         let c = &ocp.core;
         let l = &c.layout;
-        let mut work = Work::new(l.nx, l.nu, l.nd, l.nh);
+        let mut work = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
         let mut state = 11u64;
         let mut next = || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
