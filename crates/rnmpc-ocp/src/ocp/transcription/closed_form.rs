@@ -46,9 +46,6 @@ use smallvec::SmallVec;
 
 use super::{Buf, Core, param_offsets};
 
-/// Inline capacity of the AD buffers (inputs, and model outputs: `f`, `df/dx`, `df/du`,
-/// `df/dd` of the robot are 27 numbers).
-type AdBuf<T> = SmallVec<[T; 64]>;
 
 /// A few constants of a generic scalar type (a stage's `dbar`, a held input): a small
 /// inline capacity, since the buffer is built in every AD pass.
@@ -239,7 +236,7 @@ impl<const N: usize> JetBufs<N> {
 }
 
 /// One function's derivatives as [`Work::derivatives`] last computed them: `out`, `d1`
-/// and (if `second`) `d2` in [`Work`]'s layout, for the inputs `key` (`y` and the
+/// and (if `second`) `d2` in [`Work`]'s layout (`Work::out`, `d1`, `d2`), for the inputs `key` (`y` and the
 /// function's other inputs, compared bit for bit) and the directions `dirs`.
 #[derive(Debug, Clone, Default)]
 struct Cached {
@@ -259,9 +256,9 @@ impl Cached {
             second: false,
             key: Vec::with_capacity(key),
             dirs: Vec::with_capacity(ny),
-            out: Vec::with_capacity(len),
-            d1: Vec::with_capacity(ny * len),
-            d2: Vec::with_capacity(packed_len(ny) * len),
+            out: vec![0.0; len],
+            d1: vec![0.0; ny * len],
+            d2: vec![0.0; packed_len(ny) * len],
         }
     }
 }
@@ -350,12 +347,12 @@ impl Work {
         }
     }
 
-    /// `out`, `d1` and, for [`Order::Second`], `d2` of `g` along `dirs`, for cache slot
-    /// `slot`: reused from the slot when it holds them for the same inputs (bit for bit)
-    /// and directions (the solver evaluates the Jacobian, then the Hessian at the same
-    /// point); otherwise computed, by one jet pass when the model provides jets (which
-    /// gives the second derivatives too), else by `Dual64` ([`Order::First`]) or
-    /// `HyperDual64` passes, and stored in the slot.
+    /// `out`, `d1` and, for [`Order::Second`], `d2` of `g` along `dirs` into cache slot
+    /// `slot` (read them there, `self.cache[slot]`): kept when the slot holds them for
+    /// the same inputs (bit for bit) and directions (the solver evaluates the Jacobian,
+    /// then the Hessian at the same point); otherwise computed, by one jet pass when the
+    /// model provides jets (which gives the second derivatives too), else by `Dual64`
+    /// ([`Order::First`]) or `HyperDual64` passes.
     fn derivatives<G: YFunction>(
         &mut self,
         g: &G,
@@ -369,7 +366,7 @@ impl Work {
         self.key.clear();
         self.key.extend_from_slice(y);
         g.extra_inputs(&mut self.key);
-        let c = &self.cache[slot];
+        let c = &mut self.cache[slot];
         let hit = c.valid
             && (c.second || order == Order::First)
             && c.dirs == dirs
@@ -379,14 +376,9 @@ impl Work {
                 .zip(&self.key)
                 .all(|(a, b)| a.to_bits() == b.to_bits());
         if hit {
-            self.out[..len].copy_from_slice(&c.out);
-            self.d1[..n1].copy_from_slice(&c.d1);
-            if order == Order::Second {
-                self.d2[..n2].copy_from_slice(&c.d2);
-            }
             return;
         }
-        let (out, d1, d2) = (&mut self.out, &mut self.d1, &mut self.d2);
+        let (out, d1, d2) = (&mut c.out, &mut c.d1, &mut c.d2);
         let jet = match s {
             1 => jet_pass(g, y, dirs, &mut self.j1, out, d1, d2),
             2 => jet_pass(g, y, dirs, &mut self.j2, out, d1, d2),
@@ -394,7 +386,6 @@ impl Work {
             4 => jet_pass(g, y, dirs, &mut self.j4, out, d1, d2),
             _ => false,
         };
-        let second = jet || order == Order::Second;
         if !jet {
             match order {
                 Order::First => self.first_order(g, y, dirs),
@@ -402,20 +393,19 @@ impl Work {
             }
         }
         let c = &mut self.cache[slot];
+        if !jet {
+            c.out[..len].copy_from_slice(&self.out[..len]);
+            c.d1[..n1].copy_from_slice(&self.d1[..n1]);
+            if order == Order::Second {
+                c.d2[..n2].copy_from_slice(&self.d2[..n2]);
+            }
+        }
         c.valid = true;
-        c.second = second;
+        c.second = jet || order == Order::Second;
         c.key.clear();
         c.key.extend_from_slice(&self.key);
         c.dirs.clear();
         c.dirs.extend_from_slice(dirs);
-        c.out.clear();
-        c.out.extend_from_slice(&self.out[..len]);
-        c.d1.clear();
-        c.d1.extend_from_slice(&self.d1[..n1]);
-        c.d2.clear();
-        if second {
-            c.d2.extend_from_slice(&self.d2[..n2]);
-        }
     }
 
     /// Values and first derivatives of `g` along `dirs` (one `Dual64` pass each).
@@ -473,8 +463,10 @@ impl Work {
 }
 
 /// `out = a b` (`m x k` times `k x n`, row-major).
-#[inline]
+#[inline(always)]
 pub(super) fn matmul(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &mut [f64]) {
+    // one bounds check per operand: with constant sizes the loops unroll check-free
+    let (a, b, out) = (&a[..m * k], &b[..k * n], &mut out[..m * n]);
     for i in 0..m {
         for j in 0..n {
             let mut acc = 0.0;
@@ -487,8 +479,9 @@ pub(super) fn matmul(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &m
 }
 
 /// `out = a b'` (`m x k` times (`n x k`)', row-major).
-#[inline]
+#[inline(always)]
 fn matmul_bt(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &mut [f64]) {
+    let (a, b, out) = (&a[..m * k], &b[..n * k], &mut out[..m * n]);
     for i in 0..m {
         for j in 0..n {
             let mut acc = 0.0;
@@ -501,9 +494,62 @@ fn matmul_bt(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &mut [f64]
 }
 
 /// `sum_ij a_ij b_ij`.
-#[inline]
+#[inline(always)]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// `b_j = dh_j/dx' - K' dh_j/du'` (`with_gain`; else `dh_j/dx'`) of `nh` rows `hx`
+/// (`nh x nx`) and `hu` (`nh x nu`) into `dst` (`nh x nx`).
+#[inline(always)]
+fn feedback_gradients<D: Dims>(
+    dims: D,
+    nh: usize,
+    with_gain: bool,
+    gain: &[f64],
+    hx: &[f64],
+    hu: &[f64],
+    dst: &mut [f64],
+) {
+    let (nx, nu) = (dims.nx(), dims.nu());
+    let gain = if with_gain { &gain[..nu * nx] } else { gain };
+    for j in 0..nh {
+        let (hx, hu, dst) = (
+            &hx[j * nx..(j + 1) * nx],
+            &hu[j * nu..(j + 1) * nu],
+            &mut dst[j * nx..(j + 1) * nx],
+        );
+        for i in 0..nx {
+            let mut v = hx[i];
+            if with_gain {
+                for c in 0..nu {
+                    v -= hu[c] * gain[c * nx + i];
+                }
+            }
+            dst[i] = v;
+        }
+    }
+}
+
+/// `A = df/dx - df/du K` of `jx` (`nx x nx`) and `ju` (`nx x nu`) into `a`.
+#[inline(always)]
+fn closed_loop<D: Dims>(dims: D, gain: &[f64], jx: &[f64], ju: &[f64], a: &mut [f64]) {
+    let (nx, nu) = (dims.nx(), dims.nu());
+    let (gain, jx, ju, a) = (
+        &gain[..nu * nx],
+        &jx[..nx * nx],
+        &ju[..nx * nu],
+        &mut a[..nx * nx],
+    );
+    for i in 0..nx {
+        for j in 0..nx {
+            let mut v = jx[i * nx + j];
+            for c in 0..nu {
+                v -= ju[i * nu + c] * gain[c * nx + j];
+            }
+            a[i * nx + j] = v;
+        }
+    }
 }
 
 /// `r'(q)`, `r''(q)` of the guarded root.
@@ -518,13 +564,13 @@ fn guarded_root_derivatives(q: f64, eps: f64) -> (f64, f64) {
 }
 
 /// Multiplicity of the packed entry `(p, r)` in a symmetric quadratic form.
-#[inline]
+#[inline(always)]
 pub(super) fn mult(p: usize, r: usize) -> f64 {
     if p == r { 1.0 } else { 2.0 }
 }
 
 /// Adds `v` to the symmetric pair `(a, c)` of a full `nz x nz` matrix.
-#[inline]
+#[inline(always)]
 fn add_sym(hess: &mut [f64], nz: usize, a: usize, c: usize, v: f64) {
     hess[a * nz + c] += v;
     if a != c {
@@ -684,7 +730,8 @@ where
         let len = g.len();
         let dirs = &self.patterns[k].constraint_dirs;
         let s = dirs.len();
-        work.derivatives(&g, y, dirs, 2 * k, order);
+        let slot = 2 * k;
+        work.derivatives(&g, y, dirs, slot, order);
         let (hx_at, hu_at) = (nh, nh + nh * nx);
         let second = order == Order::Second;
         // h's own derivatives
@@ -696,15 +743,15 @@ where
                 }
                 for ia in 0..s {
                     for ic in ia..s {
-                        let v = w * work.d2[packed_index(s, ia, ic) * len + j];
+                        let v = w * work.cache[slot].d2[packed_index(s, ia, ic) * len + j];
                         add_sym(out, nz, dirs[ia], dirs[ic], v);
                     }
                 }
             } else {
-                out[j * nz..j * nz + nx].copy_from_slice(&work.out[hx_at + j * nx..][..nx]);
+                out[j * nz..j * nz + nx].copy_from_slice(&work.cache[slot].out[hx_at + j * nx..][..nx]);
                 if ny > nx {
                     out[j * nz + nx..j * nz + ny]
-                        .copy_from_slice(&work.out[hu_at + j * nu..][..nu]);
+                        .copy_from_slice(&work.cache[slot].out[hu_at + j * nu..][..nu]);
                 }
             }
         }
@@ -718,26 +765,16 @@ where
             &[][..]
         };
         let b_of = |src: &[f64], dst: &mut [f64]| {
-            for j in 0..nh {
-                for i in 0..nx {
-                    let mut v = src[hx_at + j * nx + i];
-                    if k < n {
-                        for c in 0..nu {
-                            v -= src[hu_at + j * nu + c] * gain[c * nx + i];
-                        }
-                    }
-                    dst[j * nx + i] = v;
-                }
-            }
+            feedback_gradients(dims, nh, k < n, gain, &src[hx_at..], &src[hu_at..], dst);
         };
-        b_of(&work.out, &mut work.bv);
+        b_of(&work.cache[slot].out, &mut work.bv);
         for ia in 0..s {
-            let (d1, bva) = (&work.d1[ia * len..(ia + 1) * len], &mut work.bva);
+            let (d1, bva) = (&work.cache[slot].d1[ia * len..(ia + 1) * len], &mut work.bva);
             b_of(d1, &mut bva[ia * nh * nx..(ia + 1) * nh * nx]);
         }
         if second {
             for pij in 0..packed_len(s) {
-                let (d2, bvac) = (&work.d2[pij * len..(pij + 1) * len], &mut work.bvac);
+                let (d2, bvac) = (&work.cache[slot].d2[pij * len..(pij + 1) * len], &mut work.bvac);
                 b_of(d2, &mut bvac[pij * nh * nx..(pij + 1) * nh * nx]);
             }
         }
@@ -856,14 +893,15 @@ where
         let dirs = &self.patterns[k].dynamics_dirs;
         let s = dirs.len();
         let second = order == Order::Second;
-        work.derivatives(&g, y, dirs, 2 * k + 1, order);
+        let slot = 2 * k + 1;
+        work.derivatives(&g, y, dirs, slot, order);
         let (jx_at, ju_at, jd_at) = (nx, nx + nx * nx, nx + nx * nx + nx * nu);
         if second && !l.robust() {
             // dynamics rows: -w_f' f_ac
             let wf = &weights[..nx];
             for ia in 0..s {
                 for ic in ia..s {
-                    let src = &work.d2[packed_index(s, ia, ic) * len..][..nx];
+                    let src = &work.cache[slot].d2[packed_index(s, ia, ic) * len..][..nx];
                     add_sym(out, nz, dirs[ia], dirs[ic], -dot(wf, src));
                 }
             }
@@ -871,10 +909,10 @@ where
             // dynamics rows: -(df/dx, df/du)
             for i in 0..nx {
                 for c in 0..nx {
-                    out[i * nz + c] = -work.out[jx_at + i * nx + c];
+                    out[i * nz + c] = -work.cache[slot].out[jx_at + i * nx + c];
                 }
                 for c in 0..nu {
-                    out[i * nz + nx + c] = -work.out[ju_at + i * nu + c];
+                    out[i * nz + nx + c] = -work.cache[slot].out[ju_at + i * nu + c];
                 }
             }
         }
@@ -884,20 +922,12 @@ where
         // closed-loop A = df/dx - df/du K and B = df/dd of an output vector
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
         let ab_of = |src: &[f64], a: &mut [f64], b: &mut [f64]| {
-            for i in 0..nx {
-                for j in 0..nx {
-                    let mut v = src[jx_at + i * nx + j];
-                    for c in 0..nu {
-                        v -= src[ju_at + i * nu + c] * gain[c * nx + j];
-                    }
-                    a[i * nx + j] = v;
-                }
-            }
+            closed_loop(dims, gain, &src[jx_at..], &src[ju_at..], a);
             b[..nx * nd].copy_from_slice(&src[jd_at..jd_at + nx * nd]);
         };
-        ab_of(&work.out, &mut work.a, &mut work.b);
+        ab_of(&work.cache[slot].out, &mut work.a, &mut work.b);
         for ia in 0..s {
-            let src = &work.d1[ia * len..(ia + 1) * len];
+            let src = &work.cache[slot].d1[ia * len..(ia + 1) * len];
             ab_of(
                 src,
                 &mut work.aa[ia * nx * nx..(ia + 1) * nx * nx],
@@ -917,7 +947,7 @@ where
         matmul_bt(nd, nd, nx, &work.lam, &work.b, &mut work.lbt);
         if !second {
             if has_sigma {
-                self.covariance_sigma_columns(dims, k, &work.out[..len], ny, nz, out);
+                self.covariance_sigma_columns(dims, k, &work.cache[slot].out[..len], ny, nz, out);
             }
             // covariance rows: -(M + M')_pr, M = A_a S A' + B_a Lambda B'
             for row in 0..packed_len(nx) {
@@ -1024,7 +1054,7 @@ where
         for ia in 0..s {
             for ic in ia..s {
                 let pij = packed_index(s, ia, ic);
-                let second_part = dot(wv, &work.d2[pij * len..(pij + 1) * len]);
+                let second_part = dot(wv, &work.cache[slot].d2[pij * len..(pij + 1) * len]);
                 let mut acc = 0.0;
                 acc += dot(
                     &work.pa[ia * nx * nx..(ia + 1) * nx * nx],
@@ -1133,19 +1163,19 @@ where
     }
 
     /// Gradient of the stage objective (without slacks) at `z` into `grad`: the `(x, u)`
-    /// entries by one `Dual64` pass each, the `Sigma` entries of
-    /// `phi_k = Tr(H_k M Sigma_k)` in closed form, `gamma^k ((H M)_pr + (H M)_rp)` for
-    /// `p < r` and `gamma^k (H M)_pp` (`phi` is linear in `Sigma`).
+    /// entries by one `Dual64` pass each of `gamma^k l(x_k, u_k)` alone (`phi_k` does not
+    /// depend on `(x, u)`), the `Sigma` entries of `phi_k = Tr(H_k M Sigma_k)` in closed
+    /// form, `gamma^k ((H M)_pr + (H M)_rp)` for `p < r` and `gamma^k (H M)_pp` (`phi` is
+    /// linear in `Sigma`).
     pub(super) fn objective_gradient(&self, k: usize, z: &[f64], p: &[f64], grad: &mut [f64]) {
         let l = &self.layout;
         let nx = l.nx;
         let ny = self.y_len(k);
-        let pd: Buf<Dual64> = p.iter().map(|&v| Dual64::from_re(v)).collect();
-        let mut zd: AdBuf<Dual64> = z.iter().map(|&v| Dual64::from_re(v)).collect();
+        let mut yd: Small<Dual64> = z[..ny].iter().map(|&v| Dual64::from_re(v)).collect();
         for a in 0..ny {
-            zd[a].eps = 1.0;
-            grad[a] = self.stage_objective(k, &zd, &pd).eps;
-            zd[a].eps = 0.0;
+            yd[a].eps = 1.0;
+            grad[a] = self.stage_cost_of_y(k, &yd).eps;
+            yd[a].eps = 0.0;
         }
         if !l.variables[k].has_sigma {
             return;
@@ -1273,20 +1303,19 @@ mod tests {
                 }
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 let (n1, n2) = (s * len, packed_len(s) * len);
-                assert_eq!(bits(&jet.out[..len]), bits(&reference.out[..len]));
-                assert_eq!(bits(&jet.d1[..n1]), bits(&reference.d1[..n1]));
-                assert_eq!(bits(&jet.d2[..n2]), bits(&reference.d2[..n2]));
-                // a hit: the Hessian after the Jacobian at the same point
-                jet.out[..len].fill(0.0);
-                jet.d2[..n2].fill(0.0);
+                let c = &jet.cache[slot];
+                assert_eq!(bits(&c.out[..len]), bits(&reference.out[..len]));
+                assert_eq!(bits(&c.d1[..n1]), bits(&reference.d1[..n1]));
+                assert_eq!(bits(&c.d2[..n2]), bits(&reference.d2[..n2]));
+                // a hit (the Hessian after the Jacobian at the same point) computes nothing
+                jet.cache[slot].out[0] = 12345.0;
                 let mut y2 = y.clone();
                 if slot % 2 == 0 {
                     jet.derivatives(&constraints, &y, dirs, slot, Order::Second);
                 } else {
                     jet.derivatives(&dynamics, &y, dirs, slot, Order::Second);
                 }
-                assert_eq!(bits(&jet.d2[..n2]), bits(&reference.d2[..n2]));
-                assert_eq!(bits(&jet.out[..len]), bits(&reference.out[..len]));
+                assert_eq!(jet.cache[slot].out[0], 12345.0);
                 // a miss: another point
                 y2[dirs[0]] += 0.25;
                 if slot % 2 == 0 {
@@ -1296,8 +1325,10 @@ mod tests {
                     reference.second_order(&dynamics, &y2, dirs);
                     jet.derivatives(&dynamics, &y2, dirs, slot, Order::Second);
                 }
-                assert_eq!(bits(&jet.d1[..n1]), bits(&reference.d1[..n1]));
-                assert_eq!(bits(&jet.d2[..n2]), bits(&reference.d2[..n2]));
+                let c = &jet.cache[slot];
+                assert_eq!(bits(&c.out[..len]), bits(&reference.out[..len]));
+                assert_eq!(bits(&c.d1[..n1]), bits(&reference.d1[..n1]));
+                assert_eq!(bits(&c.d2[..n2]), bits(&reference.d2[..n2]));
             }
         }
     }
