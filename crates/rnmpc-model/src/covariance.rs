@@ -97,15 +97,47 @@ pub fn propagate_covariance<S: Scalar, F: Dynamics>(
     lambda: &[S],
     sigma_next: &mut [S],
 ) {
+    let mut x_next: Buf<S> = SmallVec::from_elem(S::cst(0.0), model.dims().nx);
+    propagate_with_next_state(
+        model,
+        x,
+        u,
+        d,
+        gain,
+        sigma,
+        lambda,
+        &mut x_next,
+        sigma_next,
+    );
+}
+
+/// [`propagate_covariance`] that also writes the `f(x, u, d)` of
+/// [`Dynamics::jacobians`] into `x_next`: one model evaluation for the dynamics and the
+/// covariance rows of a stage. (`f` is [`Dynamics::next_state`]'s bit for bit for the
+/// default AD Jacobians and for [`crate::unicycle::DisturbedUnicycle`]; a hand-written
+/// `jacobians` may round it differently.)
+#[allow(clippy::too_many_arguments)] // the model's arguments, the matrices and two outputs
+pub fn propagate_with_next_state<S: Scalar, F: Dynamics>(
+    model: &F,
+    x: &[S],
+    u: &[S],
+    d: &[S],
+    gain: &[f64],
+    sigma: &[S],
+    lambda: &[S],
+    x_next: &mut [S],
+    sigma_next: &mut [S],
+) {
     let Dims { nx, nu, nd } = model.dims();
     let zero = S::cst(0.0);
-    let mut x_next: Buf<S> = SmallVec::from_elem(zero, nx);
     let mut a: Buf<S> = SmallVec::from_elem(zero, nx * nx);
     let mut ju: Buf<S> = SmallVec::from_elem(zero, nx * nu);
     let mut b: Buf<S> = SmallVec::from_elem(zero, nx * nd);
-    closed_loop_jacobians(model, x, u, d, gain, &mut x_next, &mut a, &mut ju, &mut b);
+    closed_loop_jacobians(model, x, u, d, gain, x_next, &mut a, &mut ju, &mut b);
+    let (a, b) = (&a[..], &b[..]);
     // T1 = A Sigma (nx x nx), T2 = B Lambda (nx x nd)
-    let mut t1: Buf<S> = SmallVec::from_elem(zero, nx * nx);
+    let mut t1_buf: Buf<S> = SmallVec::from_elem(zero, nx * nx);
+    let t1 = &mut t1_buf[..];
     for i in 0..nx {
         for j in 0..nx {
             let mut acc = zero;
@@ -115,7 +147,8 @@ pub fn propagate_covariance<S: Scalar, F: Dynamics>(
             t1[i * nx + j] = acc;
         }
     }
-    let mut t2: Buf<S> = SmallVec::from_elem(zero, nx * nd);
+    let mut t2_buf: Buf<S> = SmallVec::from_elem(zero, nx * nd);
+    let t2 = &mut t2_buf[..];
     for i in 0..nx {
         for j in 0..nd {
             let mut acc = zero;

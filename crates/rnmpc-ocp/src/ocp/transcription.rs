@@ -36,7 +36,8 @@ use rnmpc_model::ad::{
     jacobian_masked,
 };
 use rnmpc_model::covariance::{
-    closed_loop_jacobians, packed_index, packed_len, propagate_covariance,
+    closed_loop_jacobians, packed_index, packed_len, propagate_covariance, propagate_with_next_state,
+    unpack_symmetric,
 };
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
@@ -326,15 +327,25 @@ where
     ) -> S {
         let (nx, nu, nd, nh, _) = self.dims();
         let n = self.layout.horizon;
-        let mut hx: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nx);
-        let mut hu: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nu);
-        self.model.constraints.jacobians(x, u, h, &mut hx, &mut hu);
+        let mut hx_buf: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nx);
+        let mut hu_buf: Buf<S> = SmallVec::from_elem(S::cst(0.0), nh * nu);
+        let (hx, hu) = (&mut hx_buf[..], &mut hu_buf[..]);
+        self.model.constraints.jacobians(x, u, h, hx, hu);
+        // Sigma in full (the same numbers as the packed lookups)
+        let mut sig_buf: Buf<S> = SmallVec::from_elem(S::cst(0.0), nx * nx);
+        let sig = &mut sig_buf[..];
+        unpack_symmetric(nx, sigma, sig);
+        let gain = if k < n {
+            &self.gains[k * nu * nx..(k + 1) * nu * nx]
+        } else {
+            &[][..]
+        };
         for j in 0..nh {
             for i in 0..nx {
                 let mut bi = hx[j * nx + i];
                 if k < n {
                     for c in 0..nu {
-                        bi -= hu[j * nu + c] * self.gains[k * nu * nx + c * nx + i];
+                        bi -= hu[j * nu + c] * gain[c * nx + i];
                     }
                 }
                 b[j * nx + i] = bi;
@@ -343,7 +354,7 @@ where
             let mut acc = S::cst(0.0);
             for a in 0..nx {
                 for c in 0..nx {
-                    acc += bj[a] * sigma[packed_index(nx, a, c)] * bj[c];
+                    acc += bj[a] * sig[a * nx + c] * bj[c];
                 }
             }
             q[j] = acc;
@@ -466,18 +477,30 @@ where
         let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
         let d = &p[po.dbar..po.dbar + nd];
         let (dyn_out, rest) = out.split_at_mut(nx);
-        self.model.dynamics.next_state(x, u, d, dyn_out);
-        for v in dyn_out.iter_mut() {
-            *v = -*v;
-        }
         if self.layout.robust() {
+            // f and Sigma+ from one evaluation of the model's Jacobians
             let lambda = &p[po.lambda..po.lambda + packed_len(nd)];
             let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
             let cov_out = &mut rest[..ns];
-            propagate_covariance(&self.model.dynamics, x, u, d, gain, sigma, lambda, cov_out);
+            propagate_with_next_state(
+                &self.model.dynamics,
+                x,
+                u,
+                d,
+                gain,
+                sigma,
+                lambda,
+                dyn_out,
+                cov_out,
+            );
             for v in cov_out.iter_mut() {
                 *v = -*v;
             }
+        } else {
+            self.model.dynamics.next_state(x, u, d, dyn_out);
+        }
+        for v in dyn_out.iter_mut() {
+            *v = -*v;
         }
     }
 
