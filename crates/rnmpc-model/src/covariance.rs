@@ -98,17 +98,7 @@ pub fn propagate_covariance<S: Scalar, F: Dynamics>(
     sigma_next: &mut [S],
 ) {
     let mut x_next: Buf<S> = SmallVec::from_elem(S::cst(0.0), model.dims().nx);
-    propagate_with_next_state(
-        model,
-        x,
-        u,
-        d,
-        gain,
-        sigma,
-        lambda,
-        &mut x_next,
-        sigma_next,
-    );
+    propagate_with_next_state(model, x, u, d, gain, sigma, lambda, &mut x_next, sigma_next);
 }
 
 /// [`propagate_covariance`] that also writes the `f(x, u, d)` of

@@ -36,8 +36,8 @@ use rnmpc_model::ad::{
     jacobian_masked,
 };
 use rnmpc_model::covariance::{
-    closed_loop_jacobians, packed_index, packed_len, propagate_covariance, propagate_with_next_state,
-    unpack_symmetric,
+    closed_loop_jacobians, packed_index, packed_len, propagate_covariance,
+    propagate_with_next_state, unpack_symmetric,
 };
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;

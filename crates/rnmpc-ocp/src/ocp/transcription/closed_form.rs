@@ -46,7 +46,6 @@ use smallvec::SmallVec;
 
 use super::{Buf, Core, param_offsets};
 
-
 /// A few constants of a generic scalar type (a stage's `dbar`, a held input): a small
 /// inline capacity, since the buffer is built in every AD pass.
 type Small<T> = SmallVec<[T; 8]>;
@@ -748,7 +747,8 @@ where
                     }
                 }
             } else {
-                out[j * nz..j * nz + nx].copy_from_slice(&work.cache[slot].out[hx_at + j * nx..][..nx]);
+                out[j * nz..j * nz + nx]
+                    .copy_from_slice(&work.cache[slot].out[hx_at + j * nx..][..nx]);
                 if ny > nx {
                     out[j * nz + nx..j * nz + ny]
                         .copy_from_slice(&work.cache[slot].out[hu_at + j * nu..][..nu]);
@@ -769,12 +769,18 @@ where
         };
         b_of(&work.cache[slot].out, &mut work.bv);
         for ia in 0..s {
-            let (d1, bva) = (&work.cache[slot].d1[ia * len..(ia + 1) * len], &mut work.bva);
+            let (d1, bva) = (
+                &work.cache[slot].d1[ia * len..(ia + 1) * len],
+                &mut work.bva,
+            );
             b_of(d1, &mut bva[ia * nh * nx..(ia + 1) * nh * nx]);
         }
         if second {
             for pij in 0..packed_len(s) {
-                let (d2, bvac) = (&work.cache[slot].d2[pij * len..(pij + 1) * len], &mut work.bvac);
+                let (d2, bvac) = (
+                    &work.cache[slot].d2[pij * len..(pij + 1) * len],
+                    &mut work.bvac,
+                );
                 b_of(d2, &mut bvac[pij * nh * nx..(pij + 1) * nh * nx]);
             }
         }
@@ -1273,7 +1279,9 @@ mod tests {
         for k in 0..=l.horizon {
             c.stage_params(k, &mut p);
             let ny = c.y_len(k);
-            let y: Vec<f64> = (0..ny).map(|i| 0.3 + 0.17 * i as f64 - 0.05 * k as f64).collect();
+            let y: Vec<f64> = (0..ny)
+                .map(|i| 0.3 + 0.17 * i as f64 - 0.05 * k as f64)
+                .collect();
             let po = param_offsets(l.nx, l.nd);
             let dynamics = DynamicsOutputs {
                 core: c,
@@ -1291,7 +1299,10 @@ mod tests {
                 } else {
                     (dirs.len(), dynamics.len())
                 };
-                assert!((1..=4).contains(&s), "stage {k}: the robot takes the jet path");
+                assert!(
+                    (1..=4).contains(&s),
+                    "stage {k}: the robot takes the jet path"
+                );
                 let mut reference = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
                 let mut jet = reference.clone();
                 if slot % 2 == 0 {
@@ -1336,12 +1347,8 @@ mod tests {
     /// The constant-dimension kernels give the run-time ones' results (the robot takes
     /// the constant path everywhere else, so this is what tests the run-time path).
     /// A small robust robot OCP with obstacle margins and `Lambda != 0`.
-    fn robot_ocp() -> RobustOcp<
-        DisturbedUnicycle,
-        QuadraticTracking,
-        QuadraticTerminal,
-        EllipticObstacles,
-    > {
+    fn robot_ocp()
+    -> RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles> {
         let model = OcpModel {
             dynamics: DisturbedUnicycle::new(0.2),
             stage_cost: QuadraticTracking {
