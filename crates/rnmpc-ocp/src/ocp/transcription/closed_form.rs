@@ -1349,8 +1349,25 @@ mod tests {
     /// A small robust robot OCP with obstacle margins and `Lambda != 0`.
     fn robot_ocp()
     -> RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles> {
+        robot_ocp_with(DisturbedUnicycle::new(0.2), robot_obstacles())
+    }
+
+    fn robot_obstacles() -> EllipticObstacles {
+        EllipticObstacles {
+            obstacles: vec![EllipticObstacle {
+                center: [1.0, 0.3],
+                radii: [0.25, 0.6],
+            }],
+        }
+    }
+
+    /// [`robot_ocp`] with other dynamics and constraints.
+    fn robot_ocp_with<F: Dynamics, H: InequalityConstraints>(
+        dynamics: F,
+        constraints: H,
+    ) -> RobustOcp<F, QuadraticTracking, QuadraticTerminal, H> {
         let model = OcpModel {
-            dynamics: DisturbedUnicycle::new(0.2),
+            dynamics,
             stage_cost: QuadraticTracking {
                 state_weights: vec![10.0, 10.0, 1.0],
                 input_weights: vec![1.0, 1.0],
@@ -1358,12 +1375,7 @@ mod tests {
             terminal_cost: QuadraticTerminal {
                 weights: vec![10.0, 10.0, 1.0],
             },
-            constraints: EllipticObstacles {
-                obstacles: vec![EllipticObstacle {
-                    center: [1.0, 0.3],
-                    radii: [0.25, 0.6],
-                }],
-            },
+            constraints,
         };
         let config = OcpConfig {
             horizon: 4,
@@ -1389,6 +1401,82 @@ mod tests {
         }
         ocp.set_theta(&theta).unwrap();
         ocp
+    }
+
+    /// A model without jets (the defaults of `jacobians_jet`): the closed form falls
+    /// back to `Dual64` / `HyperDual64` passes.
+    #[derive(Debug, Clone)]
+    struct NoJets<M>(M);
+
+    impl<M: Dynamics> Dynamics for NoJets<M> {
+        fn dims(&self) -> rnmpc_model::Dims {
+            self.0.dims()
+        }
+        fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]) {
+            self.0.next_state(x, u, d, x_next);
+        }
+        fn jacobians<S: Scalar>(
+            &self,
+            x: &[S],
+            u: &[S],
+            d: &[S],
+            x_next: &mut [S],
+            jx: &mut [S],
+            ju: &mut [S],
+            jd: &mut [S],
+        ) {
+            self.0.jacobians(x, u, d, x_next, jx, ju, jd);
+        }
+    }
+
+    impl<M: InequalityConstraints> InequalityConstraints for NoJets<M> {
+        fn count(&self) -> usize {
+            self.0.count()
+        }
+        fn eval<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S]) {
+            self.0.eval(x, u, h);
+        }
+        fn jacobians<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S], hx: &mut [S], hu: &mut [S]) {
+            self.0.jacobians(x, u, h, hx, hu);
+        }
+    }
+
+    /// The solver's Jacobian and Hessian are the same numbers, bit for bit, with and
+    /// without the model's jets: at two points with the Jacobian first (the Hessian then
+    /// reads the cache), and for a Hessian at a point where no Jacobian was evaluated
+    /// (a cache miss).
+    #[test]
+    fn jets_and_the_hyperdual_fallback_give_the_same_derivatives() {
+        use crate::nlp::Nlp;
+        let mut a = robot_ocp();
+        let mut b = robot_ocp_with(
+            NoJets(DisturbedUnicycle::new(0.2)),
+            NoJets(robot_obstacles()),
+        );
+        let (n, m) = (a.num_variables(), a.num_constraints());
+        assert_eq!((n, m), (b.num_variables(), b.num_constraints()));
+        let (nj, nh) = (a.jacobian_nnz(), a.hessian_nnz());
+        assert_eq!((nj, nh), (b.jacobian_nnz(), b.hessian_nnz()));
+        let mut x = vec![0.0; n];
+        a.initial_point(&mut x);
+        let lambda: Vec<f64> = (0..m).map(|i| 0.1 + 0.01 * (i % 7) as f64).collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut ja, mut jb) = (vec![0.0; nj], vec![0.0; nj]);
+        let (mut ha, mut hb) = (vec![0.0; nh], vec![0.0; nh]);
+        for step in 0..3 {
+            for (i, v) in x.iter_mut().enumerate() {
+                *v += 0.01 * ((i + step) % 5) as f64;
+            }
+            if step < 2 {
+                a.jacobian_values(&x, &mut ja).unwrap();
+                b.jacobian_values(&x, &mut jb).unwrap();
+                assert_eq!(bits(&ja), bits(&jb), "Jacobian, step {step}");
+            }
+            a.hessian_values(&x, 1.0, &lambda, &mut ha).unwrap();
+            b.hessian_values(&x, 1.0, &lambda, &mut hb).unwrap();
+            assert_eq!(bits(&ha), bits(&hb), "Hessian, step {step}");
+            assert!(ha.iter().any(|v| *v != 0.0));
+        }
     }
 
     #[test]
