@@ -40,14 +40,11 @@
 
 use num_dual::{Dual64, HyperDual64};
 use rnmpc_model::covariance::{packed_index, packed_len, unpack_symmetric as unpack};
+use rnmpc_model::jet::Jet;
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
 use super::{Buf, Core, param_offsets};
-
-/// Inline capacity of the AD buffers (inputs, and model outputs: `f`, `df/dx`, `df/du`,
-/// `df/dd` of the robot are 27 numbers).
-type AdBuf<T> = SmallVec<[T; 64]>;
 
 /// A few constants of a generic scalar type (a stage's `dbar`, a held input): a small
 /// inline capacity, since the buffer is built in every AD pass.
@@ -59,6 +56,12 @@ trait YFunction {
     fn len(&self) -> usize;
     /// The outputs at `y`.
     fn eval<S: Scalar>(&self, y: &[S], out: &mut [S]);
+    /// The outputs on jets (one pass for all directions), if the model provides them
+    /// (`false` otherwise, and nothing written).
+    fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool;
+    /// Appends the inputs other than `y` that the outputs depend on (the cache key of
+    /// [`Work::derivatives`] is `y` and these).
+    fn extra_inputs(&self, key: &mut Vec<f64>);
 }
 
 /// `[f | df/dx | df/du | df/dd]` of stage `k` as a function of `y = (x_k, u_k)`.
@@ -86,6 +89,20 @@ impl<F: Dynamics, L, T, H> YFunction for DynamicsOutputs<'_, F, L, T, H> {
             .model
             .dynamics
             .jacobians(&y[..nx], &y[nx..nx + nu], &d, xn, jx, ju, jd);
+    }
+    fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool {
+        let (nx, nu) = (self.core.layout.nx, self.core.layout.nu);
+        let d: Small<Jet<N>> = self.d.iter().map(|&v| Jet::cst(v)).collect();
+        let (xn, rest) = out.split_at_mut(nx);
+        let (jx, rest) = rest.split_at_mut(nx * nx);
+        let (ju, jd) = rest.split_at_mut(nx * nu);
+        self.core
+            .model
+            .dynamics
+            .jacobians_jet(&y[..nx], &y[nx..nx + nu], &d, xn, jx, ju, jd)
+    }
+    fn extra_inputs(&self, key: &mut Vec<f64>) {
+        key.extend_from_slice(self.d);
     }
 }
 
@@ -119,6 +136,34 @@ impl<F, L, T, H: InequalityConstraints> YFunction for ConstraintOutputs<'_, F, L
             .model
             .constraints
             .jacobians(&y[..nx], &u, h, hx, hu);
+    }
+    fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool {
+        let l = &self.core.layout;
+        let (nx, nu, nh) = (l.nx, l.nu, l.nh);
+        let u: Small<Jet<N>> = if self.k < l.horizon {
+            y[nx..nx + nu].iter().copied().collect()
+        } else {
+            self.held_input().iter().map(|&c| Jet::cst(c)).collect()
+        };
+        let (h, rest) = out.split_at_mut(nh);
+        let (hx, hu) = rest.split_at_mut(nh * nx);
+        self.core
+            .model
+            .constraints
+            .jacobians_jet(&y[..nx], &u, h, hx, hu)
+    }
+    fn extra_inputs(&self, key: &mut Vec<f64>) {
+        if self.k >= self.core.layout.horizon {
+            key.extend_from_slice(self.held_input());
+        }
+    }
+}
+
+impl<F, L, T, H> ConstraintOutputs<'_, F, L, T, H> {
+    /// The terminal input `u_ref_{N-1}` that `h(x_N, u)` is evaluated with.
+    fn held_input(&self) -> &[f64] {
+        let (n, nu) = (self.core.layout.horizon, self.core.layout.nu);
+        &self.core.u_ref[(n - 1) * nu..n * nu]
     }
 }
 
@@ -162,14 +207,104 @@ pub(super) struct Work {
     bvac: Vec<f64>,
     qv: Vec<f64>,
     sba: Vec<f64>,
+    // jet passes for 1 to 4 directions
+    j1: JetBufs<1>,
+    j2: JetBufs<2>,
+    j3: JetBufs<3>,
+    j4: JetBufs<4>,
+    /// The last derivatives of each stage's two functions (slot `2 k` the constraints',
+    /// `2 k + 1` the dynamics'), and the key they were computed for.
+    cache: Vec<Cached>,
+    key: Vec<f64>,
+}
+
+/// Inputs and outputs of one jet pass in `N` directions.
+#[derive(Debug, Clone, Default)]
+struct JetBufs<const N: usize> {
+    y: Vec<Jet<N>>,
+    o: Vec<Jet<N>>,
+}
+
+impl<const N: usize> JetBufs<N> {
+    fn new(ny: usize, len: usize) -> Self {
+        Self {
+            y: vec![Jet::cst(0.0); ny],
+            o: vec![Jet::cst(0.0); len],
+        }
+    }
+}
+
+/// One function's derivatives as [`Work::derivatives`] last computed them: `out`, `d1`
+/// and (if `second`) `d2` in [`Work`]'s layout (`Work::out`, `d1`, `d2`), for the inputs `key` (`y` and the
+/// function's other inputs, compared bit for bit) and the directions `dirs`.
+#[derive(Debug, Clone, Default)]
+struct Cached {
+    valid: bool,
+    second: bool,
+    key: Vec<f64>,
+    dirs: Vec<usize>,
+    out: Vec<f64>,
+    d1: Vec<f64>,
+    d2: Vec<f64>,
+}
+
+impl Cached {
+    fn new(key: usize, ny: usize, len: usize) -> Self {
+        Self {
+            valid: false,
+            second: false,
+            key: Vec::with_capacity(key),
+            dirs: Vec::with_capacity(ny),
+            out: vec![0.0; len],
+            d1: vec![0.0; ny * len],
+            d2: vec![0.0; packed_len(ny) * len],
+        }
+    }
+}
+
+/// One jet pass of `g` along `dirs` (`N = dirs.len()`): `out`, `d1` and `d2` in
+/// [`Work`]'s layout; `false` if the model has no jet evaluation.
+fn jet_pass<const N: usize, G: YFunction>(
+    g: &G,
+    y: &[f64],
+    dirs: &[usize],
+    bufs: &mut JetBufs<N>,
+    out: &mut [f64],
+    d1: &mut [f64],
+    d2: &mut [f64],
+) -> bool {
+    let len = g.len();
+    let yj = &mut bufs.y[..y.len()];
+    for (j, &v) in yj.iter_mut().zip(y) {
+        *j = Jet::cst(v);
+    }
+    for (i, &a) in dirs.iter().enumerate() {
+        yj[a].g[i] = 1.0;
+    }
+    let oj = &mut bufs.o[..len];
+    if !g.eval_jet(yj, oj) {
+        return false;
+    }
+    for (o, v) in oj.iter().enumerate() {
+        out[o] = v.re;
+        for i in 0..N {
+            d1[i * len + o] = v.g[i];
+            for j in i..N {
+                d2[packed_index(N, i, j) * len + o] = v.h[i][j];
+            }
+        }
+    }
+    true
 }
 
 impl Work {
-    /// Room for a model with `nx, nu, nd` and `nh` constraints.
-    pub fn new(nx: usize, nu: usize, nd: usize, nh: usize) -> Self {
+    /// Room for a model with `nx, nu, nd` and `nh` constraints, and a cache for
+    /// `stages` stages.
+    pub fn new(nx: usize, nu: usize, nd: usize, nh: usize, stages: usize) -> Self {
         let ny = nx + nu;
         let np = packed_len(ny);
         let len = (nx * (1 + nx + nu + nd)).max(nh * (1 + nx + nu));
+        let key = ny + nd.max(nu);
         let z = |n: usize| vec![0.0; n];
         Self {
             y1: vec![Dual64::from_re(0.0); ny],
@@ -202,7 +337,74 @@ impl Work {
             bvac: z(nh * np * nx),
             qv: z(nh * ny),
             sba: z(nx),
+            j1: JetBufs::new(ny, len),
+            j2: JetBufs::new(ny, len),
+            j3: JetBufs::new(ny, len),
+            j4: JetBufs::new(ny, len),
+            cache: vec![Cached::new(key, ny, len); 2 * stages],
+            key: Vec::with_capacity(key),
         }
+    }
+
+    /// `out`, `d1` and, for [`Order::Second`], `d2` of `g` along `dirs` into cache slot
+    /// `slot` (read them there, `self.cache[slot]`): kept when the slot holds them for
+    /// the same inputs (bit for bit) and directions (the solver evaluates the Jacobian,
+    /// then the Hessian at the same point); otherwise computed, by one jet pass when the
+    /// model provides jets (which gives the second derivatives too), else by `Dual64`
+    /// ([`Order::First`]) or `HyperDual64` passes.
+    fn derivatives<G: YFunction>(
+        &mut self,
+        g: &G,
+        y: &[f64],
+        dirs: &[usize],
+        slot: usize,
+        order: Order,
+    ) {
+        let (len, s) = (g.len(), dirs.len());
+        let (n1, n2) = (s * len, packed_len(s) * len);
+        self.key.clear();
+        self.key.extend_from_slice(y);
+        g.extra_inputs(&mut self.key);
+        let c = &mut self.cache[slot];
+        let hit = c.valid
+            && (c.second || order == Order::First)
+            && c.dirs == dirs
+            && c.key.len() == self.key.len()
+            && c.key
+                .iter()
+                .zip(&self.key)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if hit {
+            return;
+        }
+        let (out, d1, d2) = (&mut c.out, &mut c.d1, &mut c.d2);
+        let jet = match s {
+            1 => jet_pass(g, y, dirs, &mut self.j1, out, d1, d2),
+            2 => jet_pass(g, y, dirs, &mut self.j2, out, d1, d2),
+            3 => jet_pass(g, y, dirs, &mut self.j3, out, d1, d2),
+            4 => jet_pass(g, y, dirs, &mut self.j4, out, d1, d2),
+            _ => false,
+        };
+        if !jet {
+            match order {
+                Order::First => self.first_order(g, y, dirs),
+                Order::Second => self.second_order(g, y, dirs),
+            }
+        }
+        let c = &mut self.cache[slot];
+        if !jet {
+            c.out[..len].copy_from_slice(&self.out[..len]);
+            c.d1[..n1].copy_from_slice(&self.d1[..n1]);
+            if order == Order::Second {
+                c.d2[..n2].copy_from_slice(&self.d2[..n2]);
+            }
+        }
+        c.valid = true;
+        c.second = jet || order == Order::Second;
+        c.key.clear();
+        c.key.extend_from_slice(&self.key);
+        c.dirs.clear();
+        c.dirs.extend_from_slice(dirs);
     }
 
     /// Values and first derivatives of `g` along `dirs` (one `Dual64` pass each).
@@ -260,8 +462,10 @@ impl Work {
 }
 
 /// `out = a b` (`m x k` times `k x n`, row-major).
-#[inline]
+#[inline(always)]
 pub(super) fn matmul(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &mut [f64]) {
+    // one bounds check per operand: with constant sizes the loops unroll check-free
+    let (a, b, out) = (&a[..m * k], &b[..k * n], &mut out[..m * n]);
     for i in 0..m {
         for j in 0..n {
             let mut acc = 0.0;
@@ -274,8 +478,9 @@ pub(super) fn matmul(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &m
 }
 
 /// `out = a b'` (`m x k` times (`n x k`)', row-major).
-#[inline]
+#[inline(always)]
 fn matmul_bt(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &mut [f64]) {
+    let (a, b, out) = (&a[..m * k], &b[..n * k], &mut out[..m * n]);
     for i in 0..m {
         for j in 0..n {
             let mut acc = 0.0;
@@ -288,9 +493,62 @@ fn matmul_bt(m: usize, k: usize, n: usize, a: &[f64], b: &[f64], out: &mut [f64]
 }
 
 /// `sum_ij a_ij b_ij`.
-#[inline]
+#[inline(always)]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// `b_j = dh_j/dx' - K' dh_j/du'` (`with_gain`; else `dh_j/dx'`) of `nh` rows `hx`
+/// (`nh x nx`) and `hu` (`nh x nu`) into `dst` (`nh x nx`).
+#[inline(always)]
+fn feedback_gradients<D: Dims>(
+    dims: D,
+    nh: usize,
+    with_gain: bool,
+    gain: &[f64],
+    hx: &[f64],
+    hu: &[f64],
+    dst: &mut [f64],
+) {
+    let (nx, nu) = (dims.nx(), dims.nu());
+    let gain = if with_gain { &gain[..nu * nx] } else { gain };
+    for j in 0..nh {
+        let (hx, hu, dst) = (
+            &hx[j * nx..(j + 1) * nx],
+            &hu[j * nu..(j + 1) * nu],
+            &mut dst[j * nx..(j + 1) * nx],
+        );
+        for i in 0..nx {
+            let mut v = hx[i];
+            if with_gain {
+                for c in 0..nu {
+                    v -= hu[c] * gain[c * nx + i];
+                }
+            }
+            dst[i] = v;
+        }
+    }
+}
+
+/// `A = df/dx - df/du K` of `jx` (`nx x nx`) and `ju` (`nx x nu`) into `a`.
+#[inline(always)]
+fn closed_loop<D: Dims>(dims: D, gain: &[f64], jx: &[f64], ju: &[f64], a: &mut [f64]) {
+    let (nx, nu) = (dims.nx(), dims.nu());
+    let (gain, jx, ju, a) = (
+        &gain[..nu * nx],
+        &jx[..nx * nx],
+        &ju[..nx * nu],
+        &mut a[..nx * nx],
+    );
+    for i in 0..nx {
+        for j in 0..nx {
+            let mut v = jx[i * nx + j];
+            for c in 0..nu {
+                v -= ju[i * nu + c] * gain[c * nx + j];
+            }
+            a[i * nx + j] = v;
+        }
+    }
 }
 
 /// `r'(q)`, `r''(q)` of the guarded root.
@@ -305,13 +563,13 @@ fn guarded_root_derivatives(q: f64, eps: f64) -> (f64, f64) {
 }
 
 /// Multiplicity of the packed entry `(p, r)` in a symmetric quadratic form.
-#[inline]
+#[inline(always)]
 pub(super) fn mult(p: usize, r: usize) -> f64 {
     if p == r { 1.0 } else { 2.0 }
 }
 
 /// Adds `v` to the symmetric pair `(a, c)` of a full `nz x nz` matrix.
-#[inline]
+#[inline(always)]
 fn add_sym(hess: &mut [f64], nz: usize, a: usize, c: usize, v: f64) {
     hess[a * nz + c] += v;
     if a != c {
@@ -471,10 +729,8 @@ where
         let len = g.len();
         let dirs = &self.patterns[k].constraint_dirs;
         let s = dirs.len();
-        match order {
-            Order::First => work.first_order(&g, y, dirs),
-            Order::Second => work.second_order(&g, y, dirs),
-        }
+        let slot = 2 * k;
+        work.derivatives(&g, y, dirs, slot, order);
         let (hx_at, hu_at) = (nh, nh + nh * nx);
         let second = order == Order::Second;
         // h's own derivatives
@@ -486,15 +742,16 @@ where
                 }
                 for ia in 0..s {
                     for ic in ia..s {
-                        let v = w * work.d2[packed_index(s, ia, ic) * len + j];
+                        let v = w * work.cache[slot].d2[packed_index(s, ia, ic) * len + j];
                         add_sym(out, nz, dirs[ia], dirs[ic], v);
                     }
                 }
             } else {
-                out[j * nz..j * nz + nx].copy_from_slice(&work.out[hx_at + j * nx..][..nx]);
+                out[j * nz..j * nz + nx]
+                    .copy_from_slice(&work.cache[slot].out[hx_at + j * nx..][..nx]);
                 if ny > nx {
                     out[j * nz + nx..j * nz + ny]
-                        .copy_from_slice(&work.out[hu_at + j * nu..][..nu]);
+                        .copy_from_slice(&work.cache[slot].out[hu_at + j * nu..][..nu]);
                 }
             }
         }
@@ -508,26 +765,22 @@ where
             &[][..]
         };
         let b_of = |src: &[f64], dst: &mut [f64]| {
-            for j in 0..nh {
-                for i in 0..nx {
-                    let mut v = src[hx_at + j * nx + i];
-                    if k < n {
-                        for c in 0..nu {
-                            v -= src[hu_at + j * nu + c] * gain[c * nx + i];
-                        }
-                    }
-                    dst[j * nx + i] = v;
-                }
-            }
+            feedback_gradients(dims, nh, k < n, gain, &src[hx_at..], &src[hu_at..], dst);
         };
-        b_of(&work.out, &mut work.bv);
+        b_of(&work.cache[slot].out, &mut work.bv);
         for ia in 0..s {
-            let (d1, bva) = (&work.d1[ia * len..(ia + 1) * len], &mut work.bva);
+            let (d1, bva) = (
+                &work.cache[slot].d1[ia * len..(ia + 1) * len],
+                &mut work.bva,
+            );
             b_of(d1, &mut bva[ia * nh * nx..(ia + 1) * nh * nx]);
         }
         if second {
             for pij in 0..packed_len(s) {
-                let (d2, bvac) = (&work.d2[pij * len..(pij + 1) * len], &mut work.bvac);
+                let (d2, bvac) = (
+                    &work.cache[slot].d2[pij * len..(pij + 1) * len],
+                    &mut work.bvac,
+                );
                 b_of(d2, &mut bvac[pij * nh * nx..(pij + 1) * nh * nx]);
             }
         }
@@ -646,17 +899,15 @@ where
         let dirs = &self.patterns[k].dynamics_dirs;
         let s = dirs.len();
         let second = order == Order::Second;
-        match order {
-            Order::First => work.first_order(&g, y, dirs),
-            Order::Second => work.second_order(&g, y, dirs),
-        }
+        let slot = 2 * k + 1;
+        work.derivatives(&g, y, dirs, slot, order);
         let (jx_at, ju_at, jd_at) = (nx, nx + nx * nx, nx + nx * nx + nx * nu);
         if second && !l.robust() {
             // dynamics rows: -w_f' f_ac
             let wf = &weights[..nx];
             for ia in 0..s {
                 for ic in ia..s {
-                    let src = &work.d2[packed_index(s, ia, ic) * len..][..nx];
+                    let src = &work.cache[slot].d2[packed_index(s, ia, ic) * len..][..nx];
                     add_sym(out, nz, dirs[ia], dirs[ic], -dot(wf, src));
                 }
             }
@@ -664,10 +915,10 @@ where
             // dynamics rows: -(df/dx, df/du)
             for i in 0..nx {
                 for c in 0..nx {
-                    out[i * nz + c] = -work.out[jx_at + i * nx + c];
+                    out[i * nz + c] = -work.cache[slot].out[jx_at + i * nx + c];
                 }
                 for c in 0..nu {
-                    out[i * nz + nx + c] = -work.out[ju_at + i * nu + c];
+                    out[i * nz + nx + c] = -work.cache[slot].out[ju_at + i * nu + c];
                 }
             }
         }
@@ -677,20 +928,12 @@ where
         // closed-loop A = df/dx - df/du K and B = df/dd of an output vector
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
         let ab_of = |src: &[f64], a: &mut [f64], b: &mut [f64]| {
-            for i in 0..nx {
-                for j in 0..nx {
-                    let mut v = src[jx_at + i * nx + j];
-                    for c in 0..nu {
-                        v -= src[ju_at + i * nu + c] * gain[c * nx + j];
-                    }
-                    a[i * nx + j] = v;
-                }
-            }
+            closed_loop(dims, gain, &src[jx_at..], &src[ju_at..], a);
             b[..nx * nd].copy_from_slice(&src[jd_at..jd_at + nx * nd]);
         };
-        ab_of(&work.out, &mut work.a, &mut work.b);
+        ab_of(&work.cache[slot].out, &mut work.a, &mut work.b);
         for ia in 0..s {
-            let src = &work.d1[ia * len..(ia + 1) * len];
+            let src = &work.cache[slot].d1[ia * len..(ia + 1) * len];
             ab_of(
                 src,
                 &mut work.aa[ia * nx * nx..(ia + 1) * nx * nx],
@@ -710,7 +953,7 @@ where
         matmul_bt(nd, nd, nx, &work.lam, &work.b, &mut work.lbt);
         if !second {
             if has_sigma {
-                self.covariance_sigma_columns(dims, k, &work.out[..len], ny, nz, out);
+                self.covariance_sigma_columns(dims, k, &work.cache[slot].out[..len], ny, nz, out);
             }
             // covariance rows: -(M + M')_pr, M = A_a S A' + B_a Lambda B'
             for row in 0..packed_len(nx) {
@@ -817,7 +1060,7 @@ where
         for ia in 0..s {
             for ic in ia..s {
                 let pij = packed_index(s, ia, ic);
-                let second_part = dot(wv, &work.d2[pij * len..(pij + 1) * len]);
+                let second_part = dot(wv, &work.cache[slot].d2[pij * len..(pij + 1) * len]);
                 let mut acc = 0.0;
                 acc += dot(
                     &work.pa[ia * nx * nx..(ia + 1) * nx * nx],
@@ -926,19 +1169,19 @@ where
     }
 
     /// Gradient of the stage objective (without slacks) at `z` into `grad`: the `(x, u)`
-    /// entries by one `Dual64` pass each, the `Sigma` entries of
-    /// `phi_k = Tr(H_k M Sigma_k)` in closed form, `gamma^k ((H M)_pr + (H M)_rp)` for
-    /// `p < r` and `gamma^k (H M)_pp` (`phi` is linear in `Sigma`).
+    /// entries by one `Dual64` pass each of `gamma^k l(x_k, u_k)` alone (`phi_k` does not
+    /// depend on `(x, u)`), the `Sigma` entries of `phi_k = Tr(H_k M Sigma_k)` in closed
+    /// form, `gamma^k ((H M)_pr + (H M)_rp)` for `p < r` and `gamma^k (H M)_pp` (`phi` is
+    /// linear in `Sigma`).
     pub(super) fn objective_gradient(&self, k: usize, z: &[f64], p: &[f64], grad: &mut [f64]) {
         let l = &self.layout;
         let nx = l.nx;
         let ny = self.y_len(k);
-        let pd: Buf<Dual64> = p.iter().map(|&v| Dual64::from_re(v)).collect();
-        let mut zd: AdBuf<Dual64> = z.iter().map(|&v| Dual64::from_re(v)).collect();
+        let mut yd: Small<Dual64> = z[..ny].iter().map(|&v| Dual64::from_re(v)).collect();
         for a in 0..ny {
-            zd[a].eps = 1.0;
-            grad[a] = self.stage_objective(k, &zd, &pd).eps;
-            zd[a].eps = 0.0;
+            yd[a].eps = 1.0;
+            grad[a] = self.stage_cost_of_y(k, &yd).eps;
+            yd[a].eps = 0.0;
         }
         if !l.variables[k].has_sigma {
             return;
@@ -1025,12 +1268,106 @@ mod tests {
     use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
     use rnmpc_model::unicycle::DisturbedUnicycle;
 
+    /// The robot's jet passes give the `Dual64` and `HyperDual64` passes' numbers bit for
+    /// bit, and the cache returns them for the same inputs and recomputes them for others.
+    #[test]
+    fn jet_passes_equal_dual_passes_and_the_cache_follows_the_inputs() {
+        let ocp = robot_ocp();
+        let c = &ocp.core;
+        let l = &c.layout;
+        let mut p = Buf::new();
+        for k in 0..=l.horizon {
+            c.stage_params(k, &mut p);
+            let ny = c.y_len(k);
+            let y: Vec<f64> = (0..ny)
+                .map(|i| 0.3 + 0.17 * i as f64 - 0.05 * k as f64)
+                .collect();
+            let po = param_offsets(l.nx, l.nd);
+            let dynamics = DynamicsOutputs {
+                core: c,
+                d: &p[po.dbar..po.dbar + l.nd],
+            };
+            let constraints = ConstraintOutputs { core: c, k };
+            let pat = &c.patterns[k];
+            let mut cases: Vec<(usize, &[usize])> = vec![(2 * k, &pat.constraint_dirs)];
+            if k < l.horizon {
+                cases.push((2 * k + 1, &pat.dynamics_dirs));
+            }
+            for (slot, dirs) in cases {
+                let (s, len) = if slot % 2 == 0 {
+                    (dirs.len(), constraints.len())
+                } else {
+                    (dirs.len(), dynamics.len())
+                };
+                assert!(
+                    (1..=4).contains(&s),
+                    "stage {k}: the robot takes the jet path"
+                );
+                let mut reference = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
+                let mut jet = reference.clone();
+                if slot % 2 == 0 {
+                    reference.second_order(&constraints, &y, dirs);
+                    jet.derivatives(&constraints, &y, dirs, slot, Order::First);
+                } else {
+                    reference.second_order(&dynamics, &y, dirs);
+                    jet.derivatives(&dynamics, &y, dirs, slot, Order::First);
+                }
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let (n1, n2) = (s * len, packed_len(s) * len);
+                let c = &jet.cache[slot];
+                assert_eq!(bits(&c.out[..len]), bits(&reference.out[..len]));
+                assert_eq!(bits(&c.d1[..n1]), bits(&reference.d1[..n1]));
+                assert_eq!(bits(&c.d2[..n2]), bits(&reference.d2[..n2]));
+                // a hit (the Hessian after the Jacobian at the same point) computes nothing
+                jet.cache[slot].out[0] = 12345.0;
+                let mut y2 = y.clone();
+                if slot % 2 == 0 {
+                    jet.derivatives(&constraints, &y, dirs, slot, Order::Second);
+                } else {
+                    jet.derivatives(&dynamics, &y, dirs, slot, Order::Second);
+                }
+                assert_eq!(jet.cache[slot].out[0], 12345.0);
+                // a miss: another point
+                y2[dirs[0]] += 0.25;
+                if slot % 2 == 0 {
+                    reference.second_order(&constraints, &y2, dirs);
+                    jet.derivatives(&constraints, &y2, dirs, slot, Order::Second);
+                } else {
+                    reference.second_order(&dynamics, &y2, dirs);
+                    jet.derivatives(&dynamics, &y2, dirs, slot, Order::Second);
+                }
+                let c = &jet.cache[slot];
+                assert_eq!(bits(&c.out[..len]), bits(&reference.out[..len]));
+                assert_eq!(bits(&c.d1[..n1]), bits(&reference.d1[..n1]));
+                assert_eq!(bits(&c.d2[..n2]), bits(&reference.d2[..n2]));
+            }
+        }
+    }
+
     /// The constant-dimension kernels give the run-time ones' results (the robot takes
     /// the constant path everywhere else, so this is what tests the run-time path).
-    #[test]
-    fn fixed_and_runtime_dimensions_agree() {
+    /// A small robust robot OCP with obstacle margins and `Lambda != 0`.
+    fn robot_ocp()
+    -> RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles> {
+        robot_ocp_with(DisturbedUnicycle::new(0.2), robot_obstacles())
+    }
+
+    fn robot_obstacles() -> EllipticObstacles {
+        EllipticObstacles {
+            obstacles: vec![EllipticObstacle {
+                center: [1.0, 0.3],
+                radii: [0.25, 0.6],
+            }],
+        }
+    }
+
+    /// [`robot_ocp`] with other dynamics and constraints.
+    fn robot_ocp_with<F: Dynamics, H: InequalityConstraints>(
+        dynamics: F,
+        constraints: H,
+    ) -> RobustOcp<F, QuadraticTracking, QuadraticTerminal, H> {
         let model = OcpModel {
-            dynamics: DisturbedUnicycle::new(0.2),
+            dynamics,
             stage_cost: QuadraticTracking {
                 state_weights: vec![10.0, 10.0, 1.0],
                 input_weights: vec![1.0, 1.0],
@@ -1038,12 +1375,7 @@ mod tests {
             terminal_cost: QuadraticTerminal {
                 weights: vec![10.0, 10.0, 1.0],
             },
-            constraints: EllipticObstacles {
-                obstacles: vec![EllipticObstacle {
-                    center: [1.0, 0.3],
-                    radii: [0.25, 0.6],
-                }],
-            },
+            constraints,
         };
         let config = OcpConfig {
             horizon: 4,
@@ -1068,9 +1400,91 @@ mod tests {
             theta[tl.sigma(k)] = 2.0;
         }
         ocp.set_theta(&theta).unwrap();
+        ocp
+    }
+
+    /// A model without jets (the defaults of `jacobians_jet`): the closed form falls
+    /// back to `Dual64` / `HyperDual64` passes.
+    #[derive(Debug, Clone)]
+    struct NoJets<M>(M);
+
+    impl<M: Dynamics> Dynamics for NoJets<M> {
+        fn dims(&self) -> rnmpc_model::Dims {
+            self.0.dims()
+        }
+        fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]) {
+            self.0.next_state(x, u, d, x_next);
+        }
+        fn jacobians<S: Scalar>(
+            &self,
+            x: &[S],
+            u: &[S],
+            d: &[S],
+            x_next: &mut [S],
+            jx: &mut [S],
+            ju: &mut [S],
+            jd: &mut [S],
+        ) {
+            self.0.jacobians(x, u, d, x_next, jx, ju, jd);
+        }
+    }
+
+    impl<M: InequalityConstraints> InequalityConstraints for NoJets<M> {
+        fn count(&self) -> usize {
+            self.0.count()
+        }
+        fn eval<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S]) {
+            self.0.eval(x, u, h);
+        }
+        fn jacobians<S: Scalar>(&self, x: &[S], u: &[S], h: &mut [S], hx: &mut [S], hu: &mut [S]) {
+            self.0.jacobians(x, u, h, hx, hu);
+        }
+    }
+
+    /// The solver's Jacobian and Hessian are the same numbers, bit for bit, with and
+    /// without the model's jets: at two points with the Jacobian first (the Hessian then
+    /// reads the cache), and for a Hessian at a point where no Jacobian was evaluated
+    /// (a cache miss).
+    #[test]
+    fn jets_and_the_hyperdual_fallback_give_the_same_derivatives() {
+        use crate::nlp::Nlp;
+        let mut a = robot_ocp();
+        let mut b = robot_ocp_with(
+            NoJets(DisturbedUnicycle::new(0.2)),
+            NoJets(robot_obstacles()),
+        );
+        let (n, m) = (a.num_variables(), a.num_constraints());
+        assert_eq!((n, m), (b.num_variables(), b.num_constraints()));
+        let (nj, nh) = (a.jacobian_nnz(), a.hessian_nnz());
+        assert_eq!((nj, nh), (b.jacobian_nnz(), b.hessian_nnz()));
+        let mut x = vec![0.0; n];
+        a.initial_point(&mut x);
+        let lambda: Vec<f64> = (0..m).map(|i| 0.1 + 0.01 * (i % 7) as f64).collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut ja, mut jb) = (vec![0.0; nj], vec![0.0; nj]);
+        let (mut ha, mut hb) = (vec![0.0; nh], vec![0.0; nh]);
+        for step in 0..3 {
+            for (i, v) in x.iter_mut().enumerate() {
+                *v += 0.01 * ((i + step) % 5) as f64;
+            }
+            if step < 2 {
+                a.jacobian_values(&x, &mut ja).unwrap();
+                b.jacobian_values(&x, &mut jb).unwrap();
+                assert_eq!(bits(&ja), bits(&jb), "Jacobian, step {step}");
+            }
+            a.hessian_values(&x, 1.0, &lambda, &mut ha).unwrap();
+            b.hessian_values(&x, 1.0, &lambda, &mut hb).unwrap();
+            assert_eq!(bits(&ha), bits(&hb), "Hessian, step {step}");
+            assert!(ha.iter().any(|v| *v != 0.0));
+        }
+    }
+
+    #[test]
+    fn fixed_and_runtime_dimensions_agree() {
+        let ocp = robot_ocp();
         let c = &ocp.core;
         let l = &c.layout;
-        let mut work = Work::new(l.nx, l.nu, l.nd, l.nh);
+        let mut work = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
         let mut state = 11u64;
         let mut next = || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
