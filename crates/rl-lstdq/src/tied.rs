@@ -39,6 +39,8 @@ pub struct TiedParameters<A> {
     reduced: Vec<f64>,
     /// `T phi` (scratch, length `p`).
     full: Vec<f64>,
+    /// `tie[i] = i` for all `i`: the derivatives pass through unchanged.
+    identity: bool,
 }
 
 impl<A: QApproximator> TiedParameters<A> {
@@ -76,12 +78,14 @@ impl<A: QApproximator> TiedParameters<A> {
         let reduced: Vec<f64> = sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect();
         let full: Vec<f64> = tie.iter().map(|&j| reduced[j]).collect();
         inner.set_parameters(&full)?;
+        let identity = tie.iter().enumerate().all(|(i, &j)| i == j);
         Ok(Self {
             inner,
             tie,
             first,
             reduced,
             full,
+            identity,
         })
     }
 
@@ -259,7 +263,9 @@ impl<A: QApproximator> QApproximator for TiedParameters<A> {
 
     fn evaluate_v(&mut self, state: &[f64]) -> Result<ValueEvaluation, EvaluationFailure> {
         let mut e = self.inner.evaluate_v(state)?;
-        e.gradient = self.reduce_gradient(&e.gradient);
+        if !self.identity {
+            e.gradient = self.reduce_gradient(&e.gradient);
+        }
         Ok(e)
     }
 
@@ -270,8 +276,10 @@ impl<A: QApproximator> QApproximator for TiedParameters<A> {
         hessian: HessianKind,
     ) -> Result<QEvaluation, EvaluationFailure> {
         let mut e = self.inner.evaluate_q(state, action, hessian)?;
-        e.gradient = self.reduce_gradient(&e.gradient);
-        e.hessian = self.reduce_hessian(&e.hessian);
+        if !self.identity {
+            e.gradient = self.reduce_gradient(&e.gradient);
+            e.hessian = self.reduce_hessian(&e.hessian);
+        }
         Ok(e)
     }
 }
