@@ -289,6 +289,11 @@ fn finite_bound(v: f64) -> bool {
     v.is_finite() && v.abs() < INFINITE_BOUND
 }
 
+/// Two equal finite bounds: a fixed variable, or an equality row.
+fn equal_bounds(l: f64, u: f64) -> bool {
+    finite_bound(l) && finite_bound(u) && l == u
+}
+
 /// Pushes `v` strictly inside `[l, u]` (IPOPT's bound_push / bound_frac rule).
 fn push_inside(v: f64, l: f64, u: f64, hl: bool, hu: bool, push: f64, frac: f64) -> f64 {
     match (hl, hu) {
@@ -363,10 +368,7 @@ impl Ipm {
         let equality: Vec<bool> = self
             .act
             .iter()
-            .map(|&i| {
-                let (l, u) = (self.g_l_full[i], self.g_u_full[i]);
-                finite_bound(l) && finite_bound(u) && l == u
-            })
+            .map(|&i| equal_bounds(self.g_l_full[i], self.g_u_full[i]))
             .collect();
         FinalSystem::new(&self.kkt, self.nf, &unbounded, &equality)
     }
@@ -392,7 +394,7 @@ impl Ipm {
         let mut col_free = vec![NONE; n];
         let mut xf = Vec::new();
         for j in 0..n {
-            if !(finite_bound(x_l[j]) && finite_bound(x_u[j]) && x_l[j] == x_u[j]) {
+            if !equal_bounds(x_l[j], x_u[j]) {
                 col_free[j] = xf.len();
                 xf.push(j);
             }
@@ -427,7 +429,7 @@ impl Ipm {
             .collect();
         let is_eq_row = |k: usize| {
             let i = act[k];
-            finite_bound(g_l[i]) && finite_bound(g_u[i]) && g_l[i] == g_u[i]
+            equal_bounds(g_l[i], g_u[i])
         };
         let unbounded = |jf: usize| {
             let j = xf[jf];
@@ -546,7 +548,7 @@ impl Ipm {
     /// this workspace.
     pub fn same_classification(&self, x_l: &[f64], x_u: &[f64], g_l: &[f64], g_u: &[f64]) -> bool {
         (0..self.n).all(|j| {
-            let fixed = finite_bound(x_l[j]) && finite_bound(x_u[j]) && x_l[j] == x_u[j];
+            let fixed = equal_bounds(x_l[j], x_u[j]);
             fixed == (self.col_free[j] == NONE)
         }) && (0..self.m).all(|i| {
             let active = finite_bound(g_l[i]) || finite_bound(g_u[i]);
@@ -576,7 +578,7 @@ impl Ipm {
         }
         for (k, &i) in self.act.iter().enumerate() {
             let (l, u) = (g_l[i], g_u[i]);
-            let eq = finite_bound(l) && finite_bound(u) && l == u;
+            let eq = equal_bounds(l, u);
             self.is_eq[k] = eq;
             self.hdl[k] = !eq && finite_bound(l);
             self.hdu[k] = !eq && finite_bound(u);
