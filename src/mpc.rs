@@ -88,16 +88,28 @@ pub fn closed_loop_settings() -> Settings {
 
 /// The settings of a warm-started solve derived from cold ones: primal and dual warm
 /// start (`warm_start_init_point`) with a small initial barrier, as IPOPT recommends.
+///
+/// The bound multipliers are pushed only to [`WARM_MULT_BOUND_PUSH`]: the shifted
+/// solution's multipliers of inactive bounds are of the order of the previous barrier
+/// over the slack, and lifting them to `1e-6` (the primal push) restarts the barrier
+/// well above where the previous solve ended, costing a Newton iteration
+/// (`docs/performance.md`, fifth session).
 pub fn warm_settings(cold: &Settings) -> Settings {
     Settings {
         warm_start_init_point: true,
         mu_init: 1e-4,
         warm_start_bound_push: 1e-6,
         warm_start_bound_frac: 1e-6,
-        warm_start_mult_bound_push: 1e-6,
+        warm_start_mult_bound_push: WARM_MULT_BOUND_PUSH,
         ..cold.clone()
     }
 }
+
+/// The smallest bound multiplier of a warm start ([`warm_settings`]). Re-solving the
+/// 319 warm steps of a closed-loop lap of the robust NMPC, every value from `1e-10` to
+/// `1e-16` takes 1158 to 1162 iterations in all (median 3 per solve), `1e-9` 1233,
+/// `1e-8` 1357 and `1e-6` 1330 (median 4); `1e-12` is the middle of that plateau.
+pub const WARM_MULT_BOUND_PUSH: f64 = 1e-12;
 
 /// Counts of solve outcomes.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
