@@ -1,7 +1,7 @@
 //! Benchmarks of the robust NMPC on the robot (issue: robust NMPC and sensitivities):
 //! a cold solve, warm closed-loop solves along a lap of the real plant, the gradient and
-//! the exact Hessian of `V` at `N = 15` (also with a reused sensitivity workspace, and the
-//! final KKT factorisation alone), warm solves for `N = 30, 60`, and one learning update
+//! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused sensitivity
+//! workspace, and the final KKT factorisation alone), warm solves for `N = 30, 60`, and one learning update
 //! (100 transitions with their solves and sensitivities, the update and the projection).
 //!
 //! `cargo bench --bench mpc` measures; `cargo test --benches` runs each once (CI).
@@ -78,7 +78,16 @@ fn sensitivities(c: &mut Criterion) {
     });
     // After a solve the first sensitivity call factorises the final KKT system and later
     // calls reuse it: refactorise in every iteration, as each closed-loop step pays it.
+    // The gradient and the exact Hessian, as the learner asks for them of Q (the Schur
+    // complement of the final KKT system, no dz*/dtheta).
     c.bench_function("robust N=15 gradient + exact Hessian", |b| {
+        b.iter(|| {
+            solver.factor_final_kkt().unwrap();
+            black_box(compute(&mut solver, &mut ocp, SensitivityOptions::HESSIAN).unwrap())
+        })
+    });
+    // Everything, dz*/dtheta included (the Hessian then assembled from its columns).
+    c.bench_function("robust N=15 gradient + exact Hessian + dz/dtheta", |b| {
         b.iter(|| {
             solver.factor_final_kkt().unwrap();
             black_box(compute(&mut solver, &mut ocp, SensitivityOptions::default()).unwrap())
@@ -95,7 +104,7 @@ fn sensitivities(c: &mut Criterion) {
                     .compute_into(
                         &mut solver,
                         &mut ocp,
-                        SensitivityOptions::default(),
+                        SensitivityOptions::HESSIAN,
                         &mut result,
                     )
                     .unwrap();

@@ -181,7 +181,7 @@ impl QApproximator for RobotQ {
         let (s, k) = Self::split(state);
         let a = [action[0], action[1]];
         let opts = Some(match kind {
-            HessianKind::Exact => SensitivityOptions::default(),
+            HessianKind::Exact => SensitivityOptions::HESSIAN,
             HessianKind::Approximate => SensitivityOptions {
                 paper_hessian: true,
                 ..SensitivityOptions::GRADIENT

@@ -21,7 +21,8 @@ use crate::mpc::{MpcController, closed_loop_settings};
 /// Which Hessian of the value to report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum HessianKind {
-    /// The exact total second derivative, through `dz*/dtheta`.
+    /// The exact total second derivative (`L_tt - B' K^-1 B`, the Schur complement of the
+    /// final KKT system, `rnmpc_sens::SensitivityOptions::HESSIAN`).
     Exact,
     /// The paper's `d2L/dtheta2` at the primal-dual solution.
     Paper,
@@ -138,7 +139,7 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
     controller.set_theta(&theta)?;
     let sens = SensitivityOptions {
         paper_hessian: options.hessian.is_some(),
-        primal_dual: options.hessian == Some(HessianKind::Exact),
+        primal_dual: false,
         exact_hessian: options.hessian == Some(HessianKind::Exact),
     };
     let e = controller.evaluate_one_off(

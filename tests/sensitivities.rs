@@ -47,8 +47,16 @@ struct Case {
 }
 
 fn eval(c: &mut MpcController, case: &Case, theta: &[f64], sens: bool) -> Evaluation {
+    eval_with(c, case, theta, sens.then(SensitivityOptions::default))
+}
+
+fn eval_with(
+    c: &mut MpcController,
+    case: &Case,
+    theta: &[f64],
+    opts: Option<SensitivityOptions>,
+) -> Evaluation {
     c.set_theta(theta).unwrap();
-    let opts = sens.then(SensitivityOptions::default);
     // Warm: from the previous solve at the same (s, k0) (the base case or a neighbouring
     // theta), as in closed loop.
     if case.action.is_some() {
@@ -108,6 +116,32 @@ fn report(
         .clone()
         .unwrap_or_else(|| panic!("{:?}", base.sensitivity_error));
     let p = case.theta.len();
+    // The exact Hessian without dz*/dtheta (the Schur complement of the final KKT
+    // system, what the learner asks for) is the one assembled from dz*/dtheta, up to the
+    // re-solve's own difference (the same solve warm-started again; both paths at one
+    // solution agree to 1e-13, crates/rnmpc-sens/tests/workspace.rs); the finite
+    // differences below then check both.
+    let schur = eval_with(&mut c, case, &case.theta, Some(SensitivityOptions::HESSIAN))
+        .sensitivities
+        .unwrap();
+    assert!(schur.dx_dtheta.is_empty() && schur.dlambda_dtheta.is_empty());
+    let mut worst_schur = 0.0f64;
+    for a in 0..p {
+        for b in 0..p {
+            let (x, y) = (s.exact_hessian[a * p + b], schur.exact_hessian[a * p + b]);
+            worst_schur = worst_schur.max((x - y).abs() / (1.0 + x.abs()));
+            assert_eq!(y, schur.exact_hessian[b * p + a], "{}: symmetry", case.name);
+        }
+    }
+    eprintln!(
+        "{}: Schur-complement Hessian against dz: {worst_schur:.1e} ({:?}, check {:.1e})",
+        case.name, schur.kkt_source, schur.kkt_residual
+    );
+    assert!(
+        worst_schur < 1e-7,
+        "{}: Schur Hessian {worst_schur:e}",
+        case.name
+    );
     let (mut worst_g, mut worst_pi, mut worst_h) = (0.0f64, 0.0f64, 0.0f64);
     let gscale = s.gradient.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     for i in 0..p {

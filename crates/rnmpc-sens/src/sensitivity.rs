@@ -47,9 +47,12 @@ const KKT_REFINEMENT_TARGET: f64 = 1e-12;
 pub struct SensitivityOptions {
     /// The paper's Hessian `d2L/dtheta2`.
     pub paper_hessian: bool,
-    /// The primal-dual sensitivity `dz*/dtheta` (needed for the exact Hessian).
+    /// The primal-dual sensitivity `dz*/dtheta` (`dx_dtheta`, `dlambda_dtheta`).
     pub primal_dual: bool,
-    /// The exact Hessian `d2V/dtheta2` (implies `primal_dual` and `paper_hessian`).
+    /// The exact Hessian `d2V/dtheta2` (implies `paper_hessian`, which it contains).
+    /// Without `primal_dual` it is the Schur complement of the final KKT system
+    /// ([`Solver::kkt_schur_complement`]), about half the work of the columns of
+    /// `dz*/dtheta`; with it, it is assembled from those columns.
     pub exact_hessian: bool,
 }
 
@@ -59,6 +62,14 @@ impl SensitivityOptions {
         paper_hessian: false,
         primal_dual: false,
         exact_hessian: false,
+    };
+
+    /// The gradient and both Hessians, without `dz*/dtheta` (what second-order LSTDQ
+    /// needs of `Q`).
+    pub const HESSIAN: Self = Self {
+        paper_hessian: true,
+        primal_dual: false,
+        exact_hessian: true,
     };
 }
 
@@ -154,6 +165,8 @@ pub struct SensitivityWorkspace {
     derivatives: ParameterDerivatives,
     rhs_x: Vec<f64>,
     rhs_g: Vec<f64>,
+    /// `B' K^-1 B` of the Schur-complement path (`p x p`).
+    schur: Vec<f64>,
     /// Skip the solver's factorisation and use the LU of [`crate::kkt`] directly.
     own_kkt_only: bool,
 }
@@ -185,6 +198,12 @@ impl SensitivityWorkspace {
     /// factorisation of the equilibrated matrix, refined against the exact one). If that
     /// factorisation is unavailable or its backward error exceeds [`KKT_RESIDUAL_LIMIT`],
     /// the equilibrated LU of [`crate::kkt`] solves them instead.
+    ///
+    /// The exact Hessian without `dz*/dtheta` (`primal_dual` off) is
+    /// `L_theta,theta - B' K^-1 B`, `B = [L_x,theta ; g_theta]`, by
+    /// [`Solver::kkt_schur_complement`]. When its check's backward error exceeds
+    /// [`KKT_RESIDUAL_LIMIT`] (or the factorisation is unavailable), the columns are
+    /// solved as above (refined, or by the LU) and the Hessian assembled from them.
     ///
     /// # Errors
     /// As [`compute`].
@@ -226,6 +245,28 @@ impl SensitivityWorkspace {
         out.paper_hessian.clone_from(&d.hessian);
         if !want_dz {
             return Ok(());
+        }
+        if options.exact_hessian && !options.primal_dual && !self.own_kkt_only {
+            zeroed(&mut self.schur, p * p);
+            match solver.kkt_schur_complement(&d.mixed, &d.constraints, p, &mut self.schur) {
+                Ok(err) if err <= KKT_RESIDUAL_LIMIT => {
+                    // d2V = L_tt + B' dz = L_tt - B' K^-1 B.
+                    let (h, lt, sc) = (&mut out.exact_hessian, &d.hessian, &self.schur);
+                    zeroed(h, p * p);
+                    for a in 0..p {
+                        for b in 0..=a {
+                            let v = 0.5 * (lt[a * p + b] + lt[b * p + a]) - sc[a * p + b];
+                            h[a * p + b] = v;
+                            h[b * p + a] = v;
+                        }
+                    }
+                    out.kkt_residual = err;
+                    return Ok(());
+                }
+                // inaccurate or unavailable here: the columns below
+                Ok(_) | Err(SolverError::KktUnavailable(_)) => {}
+                Err(other) => return Err(other.into()),
+            }
         }
         // Right-hand sides, one column per parameter, row-major (n x p and m x p, the
         // layout of dx_dtheta and dlambda_dtheta): -[L_x,theta ; g_theta].
@@ -307,6 +348,11 @@ impl SensitivityWorkspace {
                     h[b * p + a] = avg;
                 }
             }
+        }
+        if !options.primal_dual {
+            // solved only for the Hessian (the Schur complement's fallback)
+            out.dx_dtheta.clear();
+            out.dlambda_dtheta.clear();
         }
         Ok(())
     }

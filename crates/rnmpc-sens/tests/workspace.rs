@@ -1,7 +1,8 @@
 //! The sensitivity workspace on the robot's robust NMPC (`N = 15`): a reused workspace
 //! gives exactly the one-off `compute`, does not allocate in a warm call, the gradient-only
-//! call matches the full one, and the solver's factorisation agrees with the independent
-//! equilibrated LU of `kkt::OwnKkt` (the fallback).
+//! call matches the full one, the solver's factorisation agrees with the independent
+//! equilibrated LU of `kkt::OwnKkt` (the fallback), and the exact Hessian by the Schur
+//! complement (no `dz*/dtheta`) agrees with the one assembled from `dz*/dtheta`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -174,5 +175,40 @@ fn workspace_matches_compute_and_the_fallback() {
         eprintln!("k0 {k0}: fallback vs solver: exact Hessian {dh:.1e}, gradient {dg:.1e}");
         assert!(dg == 0.0, "{dg}");
         assert!(dh < 1e-10, "{dh}");
+        // The Hessian without dz*/dtheta (the Schur complement of the final system) at
+        // the same solution: the one assembled from dz*/dtheta, to rounding, exactly
+        // symmetric, and a warm call allocates nothing either.
+        let hessian = SensitivityOptions::HESSIAN;
+        let schur = compute(&mut solver, &mut ocp, hessian).unwrap();
+        assert_eq!(schur.kkt_source, KktSource::Solver);
+        assert!(schur.kkt_residual <= 1e-10, "{}", schur.kkt_residual);
+        assert!(schur.dx_dtheta.is_empty() && schur.dlambda_dtheta.is_empty());
+        assert_eq!(schur.gradient, one_off.gradient);
+        assert_eq!(schur.paper_hessian, one_off.paper_hessian);
+        let ds = max_rel(&schur.exact_hessian, &one_off.exact_hessian);
+        eprintln!("k0 {k0}: Schur complement vs dz*/dtheta: exact Hessian {ds:.1e}");
+        assert!(ds < 1e-12, "{ds}");
+        let p = schur.gradient.len();
+        for a in 0..p {
+            for b in 0..a {
+                assert_eq!(
+                    schur.exact_hessian[a * p + b],
+                    schur.exact_hessian[b * p + a]
+                );
+            }
+        }
+        workspace
+            .compute_into(&mut solver, &mut ocp, hessian, &mut result)
+            .unwrap();
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        workspace
+            .compute_into(&mut solver, &mut ocp, hessian, &mut result)
+            .unwrap();
+        let allocated = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        assert_eq!(
+            allocated, 0,
+            "k0 {k0}: a warm Hessian call allocated {allocated} times"
+        );
+        assert_eq!(result, schur);
     }
 }

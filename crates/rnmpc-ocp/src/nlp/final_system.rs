@@ -84,6 +84,8 @@ pub(crate) struct FinalSystem {
     factored: bool,
     /// The elimination order: node `perm[k]` of `K` is eliminated `k`-th.
     perm: Vec<usize>,
+    /// Its inverse: node `i` of `K` is eliminated `iperm[i]`-th.
+    iperm: Vec<usize>,
     /// Rows of the strict lower triangle of `L`: `(column, position in the factor's
     /// column storage)`.
     l_row_ptr: Vec<usize>,
@@ -108,6 +110,18 @@ pub(crate) struct FinalSystem {
     col_c: Vec<f64>,
     col_y: Vec<f64>,
     col_bad: Vec<f64>,
+    /// The check of [`FinalSystem::schur`]: the combined right-hand side (length `dim`)
+    /// and the column weights (length `ld`).
+    sketch: Vec<f64>,
+    weights: Vec<f64>,
+    /// [`FinalSystem::schur`]'s product (`nc x nc`), the entries of `C` (row, column,
+    /// value), each column's first row of `C`,
+    /// the columns ordered by it, and each column's position in that order.
+    prod: Vec<f64>,
+    entries: Vec<(usize, usize, f64)>,
+    first: Vec<usize>,
+    order: Vec<usize>,
+    slot: Vec<usize>,
     /// The inverse of the 2x2 block of `D` starting at each position (`None` for 1x1
     /// pivots and second positions).
     blocks: Vec<Option<(f64, f64, f64)>>,
@@ -260,6 +274,8 @@ struct TriangularSolves<'a> {
     src: &'a [f64],
     work: &'a mut [f64],
     ld: usize,
+    /// Stop after the forward solve (`work <- L^-1 src`).
+    forward_only: bool,
 }
 
 impl WithSimd for TriangularSolves<'_> {
@@ -279,6 +295,7 @@ impl WithSimd for TriangularSolves<'_> {
             src,
             work,
             ld,
+            forward_only,
         } = self;
         let dim = l_ptr.len() - 1;
         for i in 0..dim {
@@ -291,6 +308,9 @@ impl WithSimd for TriangularSolves<'_> {
                 let (cols, coefs) = (&l_row_col[range.clone()], &l_row_val[range]);
                 gather::<S>(&mut tail[..ld], Some(base), 1.0, head, ld, 0, cols, coefs);
             }
+        }
+        if forward_only {
+            return;
         }
         let mut t = 0;
         while t < dim {
@@ -451,6 +471,8 @@ impl FinalSystem {
         // Full rows of A = P K P' in permuted numbering: entry (r, c) of K (lower,
         // r >= c) is (inv[r], inv[c]) and its mirror.
         sys.perm = fwd.to_vec();
+        sys.iperm = inv.to_vec();
+        sys.sketch = vec![0.0; dim];
         let ptr = &mut sys.a_row_ptr;
         ptr.resize(dim + 1, 0);
         for c in 0..dim {
@@ -545,8 +567,9 @@ impl FinalSystem {
         true
     }
 
-    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided).
-    fn apply(&mut self, dim: usize, which: Buffer, ld: usize) {
+    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided;
+    /// with `forward_only`, `L^-1` alone).
+    fn apply(&mut self, dim: usize, which: Buffer, ld: usize, forward_only: bool) {
         let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
             return;
         };
@@ -566,6 +589,7 @@ impl FinalSystem {
             src,
             work,
             ld,
+            forward_only,
         });
     }
 
@@ -665,13 +689,13 @@ impl FinalSystem {
                 *m = m.max(v.abs());
             }
         }
-        self.apply(dim, Buffer::Sol, ld);
+        self.apply(dim, Buffer::Sol, ld, false);
         let mut err = self.residual(dim, ld, nc);
         for _ in 0..max_steps {
             if err <= tol || !err.is_finite() {
                 break;
             }
-            self.apply(dim, Buffer::Corr, ld);
+            self.apply(dim, Buffer::Corr, ld, false);
             for (y, d) in self.sol[..dim * ld].iter_mut().zip(&self.corr) {
                 *y += d;
             }
@@ -701,6 +725,234 @@ impl FinalSystem {
         self.perm = perm;
         err
     }
+}
+
+/// The sign of column `t` in the check of [`FinalSystem::schur`]: a fixed pseudo-random
+/// sequence (SplitMix64 of `t`), so that the check is the same in every run.
+fn check_sign(t: usize) -> f64 {
+    let mut z = (t as u64)
+        .wrapping_add(1)
+        .wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    if z & 1 == 0 { 1.0 } else { -1.0 }
+}
+
+impl FinalSystem {
+    /// `out = B' K^-1 B` (`nc x nc`, row-major, exactly symmetric) for the `nc` sparse
+    /// columns of `B` (`b`), by the factor's forward solve alone:
+    ///
+    /// ```text
+    ///   C = P S B,   W = L^-1 C,   B' K^-1 B = C' A^-1 C = W' D^-1 W,
+    /// ```
+    ///
+    /// the lower triangle by matrix products (faer's), mirrored. Column `t` of `W` is
+    /// zero above the first row `f_t` of `C`'s column (`L^-1` fills downwards only), so
+    /// the columns are ordered by `f_t` and the product runs over blocks of
+    /// [`SCHUR_ROWS`] rows, each with the leading columns that have started: about a
+    /// third of the dense product on the robot.
+    ///
+    /// This is half the triangular solves of [`FinalSystem::solve`] and no residual of
+    /// the `nc` columns: the accuracy is checked instead on one combination of them,
+    /// `c = C g` with `g_t = +-1 / ||C_t||_inf` (fixed signs, [`check_sign`]), solved and
+    /// measured as [`FinalSystem::solve`] measures a column. The factor's backward error
+    /// depends on the factor, hardly on the right-hand side, and a combination with
+    /// random signs carries every column's directions; a caller that needs more (or a
+    /// refined solution) solves the columns. Returns that backward error (`inf` when the
+    /// factor is unusable or a value is not finite; `out` is then unspecified).
+    pub fn schur(&mut self, kkt: &KktMatrix, b: SparseColumns<'_>, out: &mut [f64]) -> f64 {
+        let nc = b.nc;
+        let dim = kkt.dim;
+        if !self.factored || out.len() != nc * nc {
+            return f64::INFINITY;
+        }
+        if nc == 0 {
+            return 0.0;
+        }
+        let ld = nc.div_ceil(8) * 8;
+        for v in [
+            &mut self.rhs,
+            &mut self.sol,
+            &mut self.resid,
+            &mut self.corr,
+        ] {
+            fit(v, dim * ld);
+        }
+        fit(&mut self.prod, nc * nc);
+        for v in [
+            &mut self.col_r,
+            &mut self.col_c,
+            &mut self.col_y,
+            &mut self.col_bad,
+            &mut self.weights,
+        ] {
+            fit(v, ld);
+        }
+        fit(&mut self.sketch, dim);
+        // The entries as (row of C, column, scaled value): node `a < nf` of the system is
+        // variable `col_free^-1[a]`, node `nf + k` constraint row `row_act^-1[k]`.
+        self.entries.clear();
+        let none = super::kkt::NONE;
+        for &(j, t, v) in b.x {
+            let a = b.col_free[j];
+            if a != none {
+                self.entries.push((self.iperm[a], t, self.scale[a] * v));
+            }
+        }
+        for &(i, t, v) in b.g {
+            let a = b.row_act[i];
+            if a != none {
+                let node = b.nf + a;
+                self.entries
+                    .push((self.iperm[node], t, self.scale[node] * v));
+            }
+        }
+        // The columns' first rows, their order by it (position `slot[t]`), and each
+        // column's largest entry (the check's weights).
+        self.first.clear();
+        self.first.resize(nc, dim);
+        let g = &mut self.weights[..ld];
+        g.fill(0.0);
+        for &(k, t, v) in &self.entries {
+            self.first[t] = self.first[t].min(k);
+            g[t] = g[t].max(v.abs());
+        }
+        self.order.clear();
+        self.order.extend(0..nc);
+        let first = &self.first;
+        self.order.sort_by_key(|&t| (first[t], t));
+        self.slot.clear();
+        self.slot.resize(nc, 0);
+        for (q, &t) in self.order.iter().enumerate() {
+            self.slot[t] = q;
+        }
+        // C = P S B, columns in `order` (row k of C is node perm[k]), and the check's
+        // combination c = C g, g_t = +-1 / max_k |C_kt| (with fixed signs).
+        let c = &mut self.rhs[..dim * ld];
+        c.fill(0.0);
+        let sketch = &mut self.sketch[..dim];
+        sketch.fill(0.0);
+        for (t, m) in g.iter_mut().enumerate().take(nc) {
+            *m = if *m > 0.0 { check_sign(t) / *m } else { 0.0 };
+        }
+        for &(k, t, v) in &self.entries {
+            c[k * ld + self.slot[t]] += v;
+            sketch[k] += g[t] * v;
+        }
+        // W = L^-1 C in `sol`; then, by blocks of rows, Z = D^-1 W in `corr` and
+        // prod += W' Z over the columns started (the lower triangle of the sorted order).
+        self.apply(dim, Buffer::Sol, ld, true);
+        let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
+            return f64::INFINITY;
+        };
+        let (w, z) = (&self.sol[..dim * ld], &mut self.corr[..dim * ld]);
+        let blocks = &self.blocks;
+        {
+            use faer::linalg::matmul::triangular::{BlockStructure, matmul};
+            let prod = &mut self.prod[..nc * nc];
+            prod.fill(0.0);
+            let mut r0 = self.first[self.order[0]];
+            if r0 > 0 && r0 < dim && blocks[r0 - 1].is_some() {
+                r0 -= 1; // the pair's first row (zero) goes with its second
+            }
+            while r0 < dim {
+                let mut r1 = (r0 + SCHUR_ROWS).min(dim);
+                if r1 < dim && blocks[r1 - 1].is_some() {
+                    r1 += 1; // a 2x2 block of D stays in one block of rows
+                }
+                // the columns started before r1: a prefix of the sorted order
+                let m = self.order.partition_point(|&t| self.first[t] < r1);
+                let mut t = r0;
+                while t < r1 {
+                    if let Some((i11, i12, i22)) = blocks[t] {
+                        let (z1, z2) = z[t * ld..(t + 2) * ld].split_at_mut(ld);
+                        let (w1, w2) = w[t * ld..(t + 2) * ld].split_at(ld);
+                        for q in 0..m {
+                            let (u, v) = (w1[q], w2[q]);
+                            z1[q] = i11 * u + i12 * v;
+                            z2[q] = i12 * u + i22 * v;
+                        }
+                        t += 2;
+                    } else {
+                        let s = parts.dinv[t];
+                        for (zq, wq) in z[t * ld..t * ld + m].iter_mut().zip(&w[t * ld..t * ld + m])
+                        {
+                            *zq = s * wq;
+                        }
+                        t += 1;
+                    }
+                }
+                let rows = r1 - r0;
+                let wt =
+                    faer::MatRef::from_column_major_slice_with_stride(&w[r0 * ld..], m, rows, ld);
+                let zm = faer::MatRef::from_row_major_slice_with_stride(&z[r0 * ld..], rows, m, ld);
+                // column-major: faer 0.24 writes the upper triangle of a row-major
+                // destination asked for its lower one
+                let dst = faer::MatMut::from_column_major_slice_with_stride_mut(prod, m, m, nc);
+                matmul(
+                    dst,
+                    BlockStructure::TriangularLower,
+                    faer::Accum::Add,
+                    wt,
+                    BlockStructure::Rectangular,
+                    zm,
+                    BlockStructure::Rectangular,
+                    1.0,
+                    faer::Par::Seq,
+                );
+                r0 = r1;
+            }
+            for a in 0..nc {
+                for bb in 0..=a {
+                    // entry (row i >= column j) of the column-major lower triangle
+                    let (i, j) = (
+                        self.slot[a].max(self.slot[bb]),
+                        self.slot[a].min(self.slot[bb]),
+                    );
+                    let v = prod[j * nc + i];
+                    out[a * nc + bb] = v;
+                    out[bb * nc + a] = v;
+                }
+            }
+        }
+        if out.iter().any(|v| !v.is_finite()) {
+            return f64::INFINITY;
+        }
+        // The check: c solved as one column (ld 8) and measured.
+        let mut cmax = 0.0f64;
+        for (k, &v) in self.sketch[..dim].iter().enumerate() {
+            let row = &mut self.rhs[k * 8..(k + 1) * 8];
+            row.fill(0.0);
+            row[0] = v;
+            cmax = cmax.max(v.abs());
+        }
+        self.col_c[0] = cmax;
+        self.apply(dim, Buffer::Sol, 8, false);
+        self.residual(dim, 8, 1)
+    }
+}
+
+/// Rows per block of the product in [`FinalSystem::schur`].
+const SCHUR_ROWS: usize = 48;
+
+/// Sparse columns for [`FinalSystem::schur`] in the solver's numbering: triplets
+/// `(variable, column, value)` and `(constraint row, column, value)` (duplicates summed;
+/// fixed variables and rows outside the system are skipped), with the maps into the
+/// system's nodes.
+pub(crate) struct SparseColumns<'a> {
+    /// Entries in the variables' rows.
+    pub x: &'a [(usize, usize, f64)],
+    /// Entries in the constraints' rows.
+    pub g: &'a [(usize, usize, f64)],
+    /// Free index of each variable ([`super::kkt::NONE`] if fixed).
+    pub col_free: &'a [usize],
+    /// Active index of each constraint row ([`super::kkt::NONE`] if outside).
+    pub row_act: &'a [usize],
+    /// Number of free variables (the first constraint node).
+    pub nf: usize,
+    /// Number of columns.
+    pub nc: usize,
 }
 
 /// Right-hand sides and solutions in the solver's numbering, row-major with `nc`

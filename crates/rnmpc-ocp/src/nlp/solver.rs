@@ -34,7 +34,7 @@
 use std::io::Write;
 use std::time::Instant;
 
-use super::final_system::{Columns, FinalSystem};
+use super::final_system::{Columns, FinalSystem, SparseColumns};
 use super::ipm::{Ipm, Output, RestoCheck, RunCtx, RunEnd};
 use super::kkt::{NONE, inf_norm};
 use super::problem::Nlp;
@@ -747,6 +747,78 @@ impl Solver {
             return Err(SolverError::KktUnavailable("final KKT solve is not finite"));
         }
         Ok(rel)
+    }
+
+    /// The Schur complement `B' K^-1 B` of the final KKT matrix `K` for `ncols` sparse
+    /// columns `B = [B_x; B_g]`, given as triplets `(variable, column, value)` in `b_x`
+    /// and `(constraint row, column, value)` in `b_g` (duplicates summed), written into
+    /// `out` (`ncols x ncols`, row-major, exactly symmetric). Entries in the rows of fixed
+    /// variables and of rows outside the system are left out, as the solves leave those
+    /// rows' solutions zero.
+    ///
+    /// This takes the forward solve of the factor alone (`W' D^-1 W`, `W = L^-1 P S B`,
+    /// module documentation of the final system), half the triangular solves of
+    /// [`Solver::solve_kkt_columns`] and no residual per column. Returns the backward
+    /// error of one combination of the columns with fixed pseudo-random signs, solved
+    /// and measured as [`Solver::solve_kkt`] measures a column: a check of the factor on
+    /// these columns, not of each column. Callers that need more solve the columns.
+    ///
+    /// Allocates only when `ncols` (or the structure) grows beyond an earlier call.
+    ///
+    /// # Errors
+    /// As [`Solver::solve_kkt`], and [`SolverError::ColumnEntryOutOfRange`] for an
+    /// entry outside the blocks; [`SolverError::KktUnavailable`] also when a value of
+    /// the result is not finite.
+    pub fn kkt_schur_complement(
+        &mut self,
+        b_x: &[(usize, usize, f64)],
+        b_g: &[(usize, usize, f64)],
+        ncols: usize,
+        out: &mut [f64],
+    ) -> Result<f64, SolverError> {
+        if out.len() != ncols * ncols {
+            return Err(SolverError::DimensionMismatch {
+                what: "out",
+                expected: ncols * ncols,
+                got: out.len(),
+            });
+        }
+        for (what, entries, rows) in [("b_x", b_x, self.n), ("b_g", b_g, self.m)] {
+            if let Some((entry, &(row, col, _))) = entries
+                .iter()
+                .enumerate()
+                .find(|(_, e)| e.0 >= rows || e.1 >= ncols)
+            {
+                return Err(SolverError::ColumnEntryOutOfRange {
+                    what,
+                    entry,
+                    row,
+                    col,
+                    rows,
+                    ncols,
+                });
+            }
+        }
+        self.prepare_final_kkt()?;
+        let o = &self.outer;
+        let err = self.final_system.schur(
+            &o.kkt,
+            SparseColumns {
+                x: b_x,
+                g: b_g,
+                col_free: &o.col_free,
+                row_act: &o.row_act,
+                nf: o.nf,
+                nc: ncols,
+            },
+            out,
+        );
+        if !err.is_finite() {
+            return Err(SolverError::KktUnavailable(
+                "the final KKT system's Schur complement is not finite",
+            ));
+        }
+        Ok(err)
     }
 
     /// The exact final KKT matrix (see the module documentation and [`KktMatrixRef`]).

@@ -88,6 +88,22 @@ pub enum SolverError {
         /// Number of variables.
         n: usize,
     },
+    /// An entry of sparse right-hand-side columns lies outside `rows x ncols`.
+    #[error("{what} entry {entry} has index ({row}, {col}) outside the {rows} x {ncols} block")]
+    ColumnEntryOutOfRange {
+        /// Which block (`"b_x"` or `"b_g"`).
+        what: &'static str,
+        /// Position in the triplets.
+        entry: usize,
+        /// Row index.
+        row: usize,
+        /// Column index.
+        col: usize,
+        /// Number of rows of the block.
+        rows: usize,
+        /// Number of columns.
+        ncols: usize,
+    },
     /// A Hessian structure entry lies in the strict upper triangle.
     #[error("hessian entry {entry} at ({row}, {col}) is in the strict upper triangle")]
     HessianUpperTriangle {
