@@ -247,12 +247,13 @@ impl SensitivityWorkspace {
             return Ok(());
         }
         if options.exact_hessian && !options.primal_dual && !self.own_kkt_only {
-            zeroed(&mut self.schur, p * p);
+            // (every entry is written: no zeroing)
+            self.schur.resize(p * p, 0.0);
             match solver.kkt_schur_complement(&d.mixed, &d.constraints, p, &mut self.schur) {
                 Ok(err) if err <= KKT_RESIDUAL_LIMIT => {
                     // d2V = L_tt + B' dz = L_tt - B' K^-1 B.
                     let (h, lt, sc) = (&mut out.exact_hessian, &d.hessian, &self.schur);
-                    zeroed(h, p * p);
+                    h.resize(p * p, 0.0);
                     for a in 0..p {
                         for b in 0..=a {
                             let v = 0.5 * (lt[a * p + b] + lt[b * p + a]) - sc[a * p + b];

@@ -54,6 +54,17 @@
 //! columns held in registers, dispatched by `pulp` to the widest vector instructions of
 //! the machine (FMA where available); the `D` solve scales rows (1x1) or combines two
 //! rows (2x2 blocks).
+//!
+//! **The Schur complement** `B' K^-1 B` of sparse columns `B` (the exact Hessian's
+//! `L_theta,z K^-1 L_z,theta`) needs no solution: with `C = P S B`,
+//!
+//! ```text
+//!   B' K^-1 B = C' (L D L')^-1 C = W' D^-1 W,    W = L^-1 C,
+//! ```
+//!
+//! the forward solve and one symmetric product ([`FinalSystem::schur`]). Its accuracy is
+//! checked on one combination of the columns solved in full (residual and backward error
+//! as above), not column by column.
 
 use pulp::{Simd, WithSimd};
 
@@ -114,10 +125,16 @@ pub(crate) struct FinalSystem {
     /// and the column weights (length `ld`).
     sketch: Vec<f64>,
     weights: Vec<f64>,
-    /// [`FinalSystem::schur`]'s product (`nc x nc`), the entries of `C` (row, column,
+    /// [`FinalSystem::schur`]'s product (`nc x nc`), the width of each row of `W`, the
+    /// entries of `C` (row, column,
     /// value), each column's first row of `C`,
     /// the columns ordered by it, and each column's position in that order.
     prod: Vec<f64>,
+    /// `C` (`dim x c_ld`), zero but at `c_pos`.
+    cmat: Vec<f64>,
+    c_ld: usize,
+    c_pos: Vec<usize>,
+    widths: Vec<usize>,
     entries: Vec<(usize, usize, f64)>,
     first: Vec<usize>,
     order: Vec<usize>,
@@ -229,7 +246,8 @@ fn chunk<S: Simd, const W: usize>(
     dst[c0..c0 + W].copy_from_slice(&acc);
 }
 
-/// [`chunk`] over a whole row of `ld` (a multiple of 8) columns.
+/// [`chunk`] over the first `width` (a multiple of 8, at most `ld`) columns of a row
+/// of `ld`-strided rows.
 #[allow(clippy::too_many_arguments)] // one kernel, its operands
 #[inline(always)]
 fn gather<S: Simd>(
@@ -238,20 +256,21 @@ fn gather<S: Simd>(
     scale: f64,
     src: &[f64],
     ld: usize,
+    width: usize,
     off: usize,
     cols: &[usize],
     coefs: &[f64],
 ) {
     let mut c0 = 0;
-    while c0 + 32 <= ld {
+    while c0 + 32 <= width {
         chunk::<S, 32>(c0, dst, base, scale, src, ld, off, cols, coefs);
         c0 += 32;
     }
-    if c0 + 16 <= ld {
+    if c0 + 16 <= width {
         chunk::<S, 16>(c0, dst, base, scale, src, ld, off, cols, coefs);
         c0 += 16;
     }
-    while c0 + 8 <= ld {
+    while c0 + 8 <= width {
         chunk::<S, 8>(c0, dst, base, scale, src, ld, off, cols, coefs);
         c0 += 8;
     }
@@ -276,6 +295,13 @@ struct TriangularSolves<'a> {
     ld: usize,
     /// Stop after the forward solve (`work <- L^-1 src`).
     forward_only: bool,
+    /// With `forward_only`: the forward solve of row `i` covers its first `widths[i]`
+    /// columns (a multiple of 8) and zeroes the others, which must be zero in `src` and
+    /// in every row's solution (empty: all `ld` columns).
+    widths: &'a [usize],
+    /// With `forward_only`: also `D^-1 L^-1 src` here, row by row as the forward solve
+    /// finishes them.
+    scaled: Option<&'a mut [f64]>,
 }
 
 impl WithSimd for TriangularSolves<'_> {
@@ -296,17 +322,52 @@ impl WithSimd for TriangularSolves<'_> {
             work,
             ld,
             forward_only,
+            widths,
+            mut scaled,
         } = self;
         let dim = l_ptr.len() - 1;
         for i in 0..dim {
             let (head, tail) = work.split_at_mut(i * ld);
             let range = l_row_ptr[i]..l_row_ptr[i + 1];
             let base = &src[i * ld..(i + 1) * ld];
+            let width = if widths.is_empty() { ld } else { widths[i] };
             if range.is_empty() {
-                tail[..ld].copy_from_slice(base);
+                tail[..width].copy_from_slice(&base[..width]);
             } else {
                 let (cols, coefs) = (&l_row_col[range.clone()], &l_row_val[range]);
-                gather::<S>(&mut tail[..ld], Some(base), 1.0, head, ld, 0, cols, coefs);
+                gather::<S>(
+                    &mut tail[..ld],
+                    Some(base),
+                    1.0,
+                    head,
+                    ld,
+                    width,
+                    0,
+                    cols,
+                    coefs,
+                );
+            }
+            tail[width..ld].fill(0.0);
+            if let Some(z) = scaled.as_deref_mut() {
+                // D^-1 of the rows finished: a 1x1 pivot's, or a 2x2 block's two at its
+                // second row
+                if let Some(Some((i11, i12, i22))) = i.checked_sub(1).map(|t| blocks[t]) {
+                    let (w1, w2) = work[(i - 1) * ld..(i + 1) * ld].split_at(ld);
+                    let (z1, z2) = z[(i - 1) * ld..(i + 1) * ld].split_at_mut(ld);
+                    for q in 0..ld {
+                        let (u, v) = (w1[q], w2[q]);
+                        z1[q] = i11 * u + i12 * v;
+                        z2[q] = i12 * u + i22 * v;
+                    }
+                } else if blocks[i].is_none() {
+                    let s = dinv[i];
+                    for (zq, wq) in z[i * ld..(i + 1) * ld]
+                        .iter_mut()
+                        .zip(&work[i * ld..(i + 1) * ld])
+                    {
+                        *zq = s * wq;
+                    }
+                }
             }
         }
         if forward_only {
@@ -337,7 +398,17 @@ impl WithSimd for TriangularSolves<'_> {
             }
             let (head, tail) = work.split_at_mut((k + 1) * ld);
             let (cols, coefs) = (&l_row[range.clone()], &l[range]);
-            gather::<S>(&mut head[k * ld..], None, 1.0, tail, ld, k + 1, cols, coefs);
+            gather::<S>(
+                &mut head[k * ld..],
+                None,
+                1.0,
+                tail,
+                ld,
+                ld,
+                k + 1,
+                cols,
+                coefs,
+            );
         }
     }
 }
@@ -368,6 +439,7 @@ impl WithSimd for Residual<'_> {
                 Some(&self.c[row]),
                 1.0,
                 self.y,
+                ld,
                 ld,
                 0,
                 cols,
@@ -568,14 +640,19 @@ impl FinalSystem {
     }
 
     /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided;
-    /// with `forward_only`, `L^-1` alone).
+    /// with `forward_only`, `L^-1` alone, over the row widths `self.widths`).
     fn apply(&mut self, dim: usize, which: Buffer, ld: usize, forward_only: bool) {
         let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
             return;
         };
-        let (src, work) = match which {
-            Buffer::Sol => (&self.rhs[..dim * ld], &mut self.sol[..dim * ld]),
-            Buffer::Corr => (&self.resid[..dim * ld], &mut self.corr[..dim * ld]),
+        let (src, work, scaled) = match which {
+            Buffer::Sol => (&self.rhs[..dim * ld], &mut self.sol[..dim * ld], None),
+            Buffer::Corr => (&self.resid[..dim * ld], &mut self.corr[..dim * ld], None),
+            Buffer::Schur => (
+                &self.cmat[..dim * ld],
+                &mut self.sol[..dim * ld],
+                Some(&mut self.corr[..dim * ld]),
+            ),
         };
         pulp::Arch::new().dispatch(TriangularSolves {
             l_row_ptr: &self.l_row_ptr,
@@ -590,6 +667,12 @@ impl FinalSystem {
             work,
             ld,
             forward_only,
+            widths: if forward_only {
+                &self.widths[..dim]
+            } else {
+                &[]
+            },
+            scaled,
         });
     }
 
@@ -749,9 +832,11 @@ impl FinalSystem {
     ///
     /// the lower triangle by matrix products (faer's), mirrored. Column `t` of `W` is
     /// zero above the first row `f_t` of `C`'s column (`L^-1` fills downwards only), so
-    /// the columns are ordered by `f_t` and the product runs over blocks of
-    /// [`SCHUR_ROWS`] rows, each with the leading columns that have started: about a
-    /// third of the dense product on the robot.
+    /// the columns are ordered by `f_t`, the forward solve of row `k` covers the columns
+    /// started by then (71 % of the lanes on the robot) and the product runs over blocks
+    /// of [`SCHUR_ROWS`] rows, each with the leading columns that have started (65 % of
+    /// the dense lower triangle's multiply-adds on the robot). `D^-1 W` is formed by the
+    /// forward solve as it finishes each row.
     ///
     /// This is half the triangular solves of [`FinalSystem::solve`] and no residual of
     /// the `nc` columns: the accuracy is checked instead on one combination of them,
@@ -771,14 +856,11 @@ impl FinalSystem {
             return 0.0;
         }
         let ld = nc.div_ceil(8) * 8;
-        for v in [
-            &mut self.rhs,
-            &mut self.sol,
-            &mut self.resid,
-            &mut self.corr,
-        ] {
-            fit(v, dim * ld);
-        }
+        fit(&mut self.sol, dim * ld);
+        fit(&mut self.corr, dim * ld);
+        // the check's one column
+        fit(&mut self.rhs, dim * 8);
+        fit(&mut self.resid, dim * 8);
         fit(&mut self.prod, nc * nc);
         for v in [
             &mut self.col_r,
@@ -827,26 +909,44 @@ impl FinalSystem {
         for (q, &t) in self.order.iter().enumerate() {
             self.slot[t] = q;
         }
-        // C = P S B, columns in `order` (row k of C is node perm[k]), and the check's
-        // combination c = C g, g_t = +-1 / max_k |C_kt| (with fixed signs).
-        let c = &mut self.rhs[..dim * ld];
-        c.fill(0.0);
+        // Row k of W has the columns started by row k (a prefix of the sorted order).
+        self.widths.clear();
+        let mut m = 0;
+        for k in 0..dim {
+            while m < nc && self.first[self.order[m]] <= k {
+                m += 1;
+            }
+            self.widths.push((m.div_ceil(8) * 8).min(ld));
+        }
+        // C = P S B in `cmat`, columns in `order` (row k of C is node perm[k]), and the
+        // check's combination c = C g, g_t = +-1 / max_k |C_kt| (with fixed signs).
+        // `cmat` is zero but for the positions of the last call (`c_pos`, at `c_ld`).
+        if self.c_ld == ld {
+            for &q in &self.c_pos {
+                self.cmat[q] = 0.0;
+            }
+        } else {
+            fit(&mut self.cmat, dim * ld);
+            self.cmat.fill(0.0);
+            self.c_ld = ld;
+        }
+        self.c_pos.clear();
+        let c = &mut self.cmat[..dim * ld];
         let sketch = &mut self.sketch[..dim];
         sketch.fill(0.0);
         for (t, m) in g.iter_mut().enumerate().take(nc) {
             *m = if *m > 0.0 { check_sign(t) / *m } else { 0.0 };
         }
         for &(k, t, v) in &self.entries {
-            c[k * ld + self.slot[t]] += v;
+            let q = k * ld + self.slot[t];
+            c[q] += v;
+            self.c_pos.push(q);
             sketch[k] += g[t] * v;
         }
-        // W = L^-1 C in `sol`; then, by blocks of rows, Z = D^-1 W in `corr` and
+        // W = L^-1 C in `sol` and Z = D^-1 W in `corr`; then, by blocks of rows,
         // prod += W' Z over the columns started (the lower triangle of the sorted order).
-        self.apply(dim, Buffer::Sol, ld, true);
-        let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
-            return f64::INFINITY;
-        };
-        let (w, z) = (&self.sol[..dim * ld], &mut self.corr[..dim * ld]);
+        self.apply(dim, Buffer::Schur, ld, true);
+        let (w, z) = (&self.sol[..dim * ld], &self.corr[..dim * ld]);
         let blocks = &self.blocks;
         {
             use faer::linalg::matmul::triangular::{BlockStructure, matmul};
@@ -863,26 +963,6 @@ impl FinalSystem {
                 }
                 // the columns started before r1: a prefix of the sorted order
                 let m = self.order.partition_point(|&t| self.first[t] < r1);
-                let mut t = r0;
-                while t < r1 {
-                    if let Some((i11, i12, i22)) = blocks[t] {
-                        let (z1, z2) = z[t * ld..(t + 2) * ld].split_at_mut(ld);
-                        let (w1, w2) = w[t * ld..(t + 2) * ld].split_at(ld);
-                        for q in 0..m {
-                            let (u, v) = (w1[q], w2[q]);
-                            z1[q] = i11 * u + i12 * v;
-                            z2[q] = i12 * u + i22 * v;
-                        }
-                        t += 2;
-                    } else {
-                        let s = parts.dinv[t];
-                        for (zq, wq) in z[t * ld..t * ld + m].iter_mut().zip(&w[t * ld..t * ld + m])
-                        {
-                            *zq = s * wq;
-                        }
-                        t += 1;
-                    }
-                }
                 let rows = r1 - r0;
                 let wt =
                     faer::MatRef::from_column_major_slice_with_stride(&w[r0 * ld..], m, rows, ld);
@@ -1000,6 +1080,8 @@ impl Columns<'_> {
 enum Buffer {
     Sol,
     Corr,
+    /// `sol <- L^-1 cmat` and `corr <- D^-1 L^-1 cmat` ([`FinalSystem::schur`]).
+    Schur,
 }
 
 /// The equilibration's memory across calls ([`super::SolverMemory`]).

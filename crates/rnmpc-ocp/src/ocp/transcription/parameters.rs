@@ -643,18 +643,25 @@ where
             c.stage_theta_index(k, &mut tmap);
             let nz = c.block_len(k);
             let nrows = nh + nx + ns;
-            grad.clear();
-            grad.resize(np, 0.0);
-            for (buf, len) in [
-                (&mut hess, np * np),
-                (&mut mixed, nz * np),
-                (&mut rows, nrows * np),
-            ] {
-                buf.clear();
-                if second_order {
+            // zeroed at their lengths (a memset once the length repeats)
+            let zero = |buf: &mut Big<f64>, len: usize| {
+                if buf.len() == len {
+                    buf.fill(0.0);
+                } else {
+                    buf.clear();
                     buf.resize(len, 0.0);
                 }
-            }
+            };
+            grad.clear();
+            grad.resize(np, 0.0);
+            let lens = if second_order {
+                (np * np, nz * np, nrows * np)
+            } else {
+                (0, 0, 0)
+            };
+            zero(&mut hess, lens.0);
+            zero(&mut mixed, lens.1);
+            zero(&mut rows, lens.2);
             c.stage_parameter_blocks(
                 k,
                 x,
@@ -666,6 +673,9 @@ where
                 &mut rows,
             );
             let r = &l.rows[k];
+            // slices, not the small vectors (whose every index checks where they live)
+            let (tmap, grad, hess, mixed, rows) =
+                (&tmap[..], &grad[..], &hess[..], &mixed[..], &rows[..]);
             for a in 0..np {
                 let Some(ta) = tmap[a] else { continue };
                 out.gradient[ta] += grad[a];
