@@ -63,8 +63,9 @@
 //! ```
 //!
 //! the forward solve and one symmetric product ([`FinalSystem::schur`]). Its accuracy is
-//! checked on one combination of the columns solved in full (residual and backward error
-//! as above), not column by column.
+//! checked on one combination of the columns (its solution completed from their forward
+//! solves by one backward solve; residual and backward error as above), not column by
+//! column.
 
 use pulp::{Simd, WithSimd};
 
@@ -130,6 +131,9 @@ pub(crate) struct FinalSystem {
     /// value), each column's first row of `C`,
     /// the columns ordered by it, and each column's position in that order.
     prod: Vec<f64>,
+    /// The check's `g` in the sorted order (length `ld`) and `Z g` (length `dim`).
+    check_g: Vec<f64>,
+    check_y: Vec<f64>,
     /// `C` (`dim x c_ld`), zero but at `c_pos`.
     cmat: Vec<f64>,
     c_ld: usize,
@@ -293,13 +297,13 @@ struct TriangularSolves<'a> {
     src: &'a [f64],
     work: &'a mut [f64],
     ld: usize,
-    /// Stop after the forward solve (`work <- L^-1 src`).
-    forward_only: bool,
-    /// With `forward_only`: the forward solve of row `i` covers its first `widths[i]`
+    /// Which parts of the solve run.
+    part: Part,
+    /// With [`Part::Forward`]: the forward solve of row `i` covers its first `widths[i]`
     /// columns (a multiple of 8) and zeroes the others, which must be zero in `src` and
     /// in every row's solution (empty: all `ld` columns).
     widths: &'a [usize],
-    /// With `forward_only`: also `D^-1 L^-1 src` here, row by row as the forward solve
+    /// With [`Part::Forward`]: also `D^-1 L^-1 src` here, row by row as the forward solve
     /// finishes them.
     scaled: Option<&'a mut [f64]>,
 }
@@ -321,12 +325,12 @@ impl WithSimd for TriangularSolves<'_> {
             src,
             work,
             ld,
-            forward_only,
+            part,
             widths,
             mut scaled,
         } = self;
         let dim = l_ptr.len() - 1;
-        for i in 0..dim {
+        for i in 0..if part == Part::Backward { 0 } else { dim } {
             let (head, tail) = work.split_at_mut(i * ld);
             let range = l_row_ptr[i]..l_row_ptr[i + 1];
             let base = &src[i * ld..(i + 1) * ld];
@@ -370,10 +374,10 @@ impl WithSimd for TriangularSolves<'_> {
                 }
             }
         }
-        if forward_only {
+        if part == Part::Forward {
             return;
         }
-        let mut t = 0;
+        let mut t = if part == Part::Backward { dim } else { 0 };
         while t < dim {
             if let Some((i11, i12, i22)) = blocks[t] {
                 let (first, second) = work[t * ld..(t + 2) * ld].split_at_mut(ld);
@@ -639,9 +643,10 @@ impl FinalSystem {
         true
     }
 
-    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided;
-    /// with `forward_only`, `L^-1` alone, over the row widths `self.widths`).
-    fn apply(&mut self, dim: usize, which: Buffer, ld: usize, forward_only: bool) {
+    /// `y <- (L D L')^-1 c` or `corr <- (L D L')^-1 resid` (`dim x ld`, ld-strided), or
+    /// the `part` of it: [`Part::Forward`] `L^-1` alone over the row widths
+    /// `self.widths`, [`Part::Backward`] `L^-T` alone on `y` in place.
+    fn apply(&mut self, dim: usize, which: Buffer, ld: usize, part: Part) {
         let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
             return;
         };
@@ -666,8 +671,8 @@ impl FinalSystem {
             src,
             work,
             ld,
-            forward_only,
-            widths: if forward_only {
+            part,
+            widths: if part == Part::Forward {
                 &self.widths[..dim]
             } else {
                 &[]
@@ -772,13 +777,13 @@ impl FinalSystem {
                 *m = m.max(v.abs());
             }
         }
-        self.apply(dim, Buffer::Sol, ld, false);
+        self.apply(dim, Buffer::Sol, ld, Part::All);
         let mut err = self.residual(dim, ld, nc);
         for _ in 0..max_steps {
             if err <= tol || !err.is_finite() {
                 break;
             }
-            self.apply(dim, Buffer::Corr, ld, false);
+            self.apply(dim, Buffer::Corr, ld, Part::All);
             for (y, d) in self.sol[..dim * ld].iter_mut().zip(&self.corr) {
                 *y += d;
             }
@@ -840,12 +845,14 @@ impl FinalSystem {
     ///
     /// This is half the triangular solves of [`FinalSystem::solve`] and no residual of
     /// the `nc` columns: the accuracy is checked instead on one combination of them,
-    /// `c = C g` with `g_t = +-1 / ||C_t||_inf` (fixed signs, [`check_sign`]), solved and
-    /// measured as [`FinalSystem::solve`] measures a column. The factor's backward error
-    /// depends on the factor, hardly on the right-hand side, and a combination with
-    /// random signs carries every column's directions; a caller that needs more (or a
-    /// refined solution) solves the columns. Returns that backward error (`inf` when the
-    /// factor is unusable or a value is not finite; `out` is then unspecified).
+    /// `c = C g` with `g_t = +-1 / ||C_t||_inf` (fixed signs, [`check_sign`]). Its
+    /// solution is completed from the columns' own forward solves,
+    /// `y = L^-T (Z g)`, and measured as [`FinalSystem::solve`] measures a column
+    /// (backward error of the residual `c - A y`), so the forward solves actually used
+    /// are checked, and with random signs every column's directions are in the
+    /// combination. A caller that needs more (or refined columns) solves the columns.
+    /// Returns that backward error (`inf` when the factor is unusable or a value is not
+    /// finite; `out` is then unspecified).
     pub fn schur(&mut self, kkt: &KktMatrix, b: SparseColumns<'_>, out: &mut [f64]) -> f64 {
         let nc = b.nc;
         let dim = kkt.dim;
@@ -872,6 +879,8 @@ impl FinalSystem {
             fit(v, ld);
         }
         fit(&mut self.sketch, dim);
+        fit(&mut self.check_y, dim);
+        fit(&mut self.check_g, ld);
         // The entries as (row of C, column, scaled value): node `a < nf` of the system is
         // variable `col_free^-1[a]`, node `nf + k` constraint row `row_act^-1[k]`.
         self.entries.clear();
@@ -945,7 +954,7 @@ impl FinalSystem {
         }
         // W = L^-1 C in `sol` and Z = D^-1 W in `corr`; then, by blocks of rows,
         // prod += W' Z over the columns started (the lower triangle of the sorted order).
-        self.apply(dim, Buffer::Schur, ld, true);
+        self.apply(dim, Buffer::Schur, ld, Part::Forward);
         let (w, z) = (&self.sol[..dim * ld], &self.corr[..dim * ld]);
         let blocks = &self.blocks;
         {
@@ -999,16 +1008,40 @@ impl FinalSystem {
         if out.iter().any(|v| !v.is_finite()) {
             return f64::INFINITY;
         }
-        // The check: c solved as one column (ld 8) and measured.
+        // The check: c = C g is solved with the forward solve already done,
+        // D^-1 L^-1 c = Z g (g in the sorted order), then L^-T (one column, ld 8), and
+        // its residual measured: the columns' own forward solves are checked.
+        let gs = &mut self.check_g[..ld];
+        gs.fill(0.0);
+        for (t, &v) in self.weights[..nc].iter().enumerate() {
+            gs[self.slot[t]] = v;
+        }
+        for (k, y) in self.check_y[..dim].iter_mut().enumerate() {
+            // eight partial sums (Z's padding is zero), then their total
+            let mut acc = [0.0f64; 8];
+            for (zz, gg) in z[k * ld..(k + 1) * ld]
+                .chunks_exact(8)
+                .zip(gs.chunks_exact(8))
+            {
+                for q in 0..8 {
+                    acc[q] += zz[q] * gg[q];
+                }
+            }
+            *y = acc.iter().sum();
+        }
         let mut cmax = 0.0f64;
-        for (k, &v) in self.sketch[..dim].iter().enumerate() {
+        for k in 0..dim {
+            let (c, y) = (self.sketch[k], self.check_y[k]);
             let row = &mut self.rhs[k * 8..(k + 1) * 8];
             row.fill(0.0);
-            row[0] = v;
-            cmax = cmax.max(v.abs());
+            row[0] = c;
+            let row = &mut self.sol[k * 8..(k + 1) * 8];
+            row.fill(0.0);
+            row[0] = y;
+            cmax = cmax.max(c.abs());
         }
         self.col_c[0] = cmax;
-        self.apply(dim, Buffer::Sol, 8, false);
+        self.apply(dim, Buffer::Sol, 8, Part::Backward);
         self.residual(dim, 8, 1)
     }
 }
@@ -1073,6 +1106,17 @@ impl Columns<'_> {
             }
         }
     }
+}
+
+/// Which parts of `(L D L')^-1` [`FinalSystem::apply`] applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// All three: forward, `D`, backward.
+    All,
+    /// The forward solve `L^-1` (with `D^-1` of it on the side for [`Buffer::Schur`]).
+    Forward,
+    /// The backward solve `L^-T` alone, in place.
+    Backward,
 }
 
 /// Which buffer [`FinalSystem::apply`] works on.
