@@ -1,5 +1,7 @@
 //! Sensitivities of the robust NMPC against central finite differences of re-solved
-//! problems: `dV/dtheta`, `dQ/dtheta`, `dpi/dtheta` and the exact Hessian.
+//! problems: `dV/dtheta`, `dQ/dtheta`, `dpi/dtheta` and the exact Hessian (with
+//! `dz*/dtheta`, and alone: by the Schur complement, or by the columns where the factor
+//! grows).
 //!
 //! Errors are relative: `|fd - s| / (1 + max |grad|)` for the gradient, `|fd - s| / (1 + |s|)`
 //! for `dpi/dtheta` and the Hessian (whose finite differences are of the computed
@@ -82,10 +84,15 @@ fn eval_with(
     e
 }
 
-fn report(
-    case: &Case,
-    scenario: &Scenario,
-) -> (Vec<(usize, usize)>, rnmpc_sens::SensitivityResult) {
+/// What [`report`] measured: the active tightened rows, the sensitivities with
+/// `dz*/dtheta` and those of the Hessian alone.
+struct Report {
+    active: Vec<(usize, usize)>,
+    full: rnmpc_sens::SensitivityResult,
+    hessian_only: rnmpc_sens::SensitivityResult,
+}
+
+fn report(case: &Case, scenario: &Scenario) -> Report {
     let mut c = MpcController::new(scenario, Scheme::Robust, &tight()).unwrap();
     // Reach the case as a closed loop would: a cold solve some steps back, then
     // warm-started solves along the reference (cold starts near the obstacles can fail,
@@ -134,8 +141,15 @@ fn report(
         }
     }
     eprintln!(
-        "{}: Schur-complement Hessian against dz: {worst_schur:.1e} ({:?}, check {:.1e})",
-        case.name, schur.kkt_source, schur.kkt_residual
+        "{}: Hessian without dz against dz: {worst_schur:.1e} ({}, {:?}, backward error {:.1e})",
+        case.name,
+        if schur.schur_complement {
+            "Schur complement"
+        } else {
+            "columns"
+        },
+        schur.kkt_source,
+        schur.kkt_residual
     );
     assert!(
         worst_schur < 1e-7,
@@ -216,7 +230,11 @@ fn report(
             assert_eq!(s.exact_hessian[a * p + b], s.exact_hessian[b * p + a]);
         }
     }
-    (active, s)
+    Report {
+        active,
+        full: s,
+        hessian_only: schur,
+    }
 }
 
 fn on_reference(s: &Scenario, k0: usize) -> [f64; 3] {
@@ -243,7 +261,7 @@ fn perturbed_theta(s: &Scenario) -> Vec<f64> {
 fn at_the_start() {
     let s = Scenario::paper().unwrap();
     let theta = s.theta.to_canonical();
-    report(
+    let r = report(
         &Case {
             name: "start",
             state: s.initial_state,
@@ -253,6 +271,7 @@ fn at_the_start() {
         },
         &s,
     );
+    assert!(r.hessian_only.schur_complement, "took the columns");
 }
 
 #[test]
@@ -264,7 +283,7 @@ fn near_each_obstacle_with_its_tightened_row_active() {
         ("obstacle 2", 232, 1),
         ("obstacle 3", 28, 2),
     ] {
-        let (active, _) = report(
+        let Report { active, .. } = report(
             &Case {
                 name,
                 state: on_reference(&s, k0),
@@ -315,7 +334,7 @@ fn q_with_the_action_on_an_input_bound() {
         theta,
         action: Some(action),
     };
-    let (_, sens) = report(&case, &s);
+    let sens = report(&case, &s).full;
     // u_0 is fixed: its sensitivity is zero.
     let u0 = c.ocp().layout().variables[0].u;
     assert!(
@@ -324,4 +343,31 @@ fn q_with_the_action_on_an_input_bound() {
             .chain(sens.dx_row(u0 + 1))
             .all(|v| *v == 0.0)
     );
+}
+
+/// Where the final KKT factor has tiny pivots (the robust OCP at k0 = 18 on the
+/// reference, with a perturbed action), its growth routes the Hessian without dz*/dtheta
+/// from the Schur complement to the refined columns (at the start it takes the Schur
+/// complement, `at_the_start`); it agrees with the finite differences.
+#[test]
+fn the_hessian_alone_takes_the_columns_where_the_factor_grows() {
+    let s = Scenario::paper().unwrap();
+    let theta = s.theta.to_canonical();
+    let state = on_reference(&s, 18);
+    let mut c = MpcController::new(&s, Scheme::Robust, &tight()).unwrap();
+    let pi = c.evaluate_v(&state, 18, Start::Cold, None).unwrap();
+    assert!(pi.status.is_success());
+    let case = Case {
+        name: "Q at k0 = 18",
+        state,
+        k0: 18,
+        theta,
+        action: Some([(pi.u0[0] + 0.3).min(1.0), pi.u0[1]]),
+    };
+    let r = report(&case, &s);
+    assert!(
+        !r.hessian_only.schur_complement,
+        "took the Schur complement"
+    );
+    assert!(r.hessian_only.kkt_residual <= 1e-10);
 }

@@ -103,6 +103,10 @@ pub struct SensitivityResult {
     pub kkt_residual: f64,
     /// Which factorisation the KKT solves used.
     pub kkt_source: KktSource,
+    /// The exact Hessian came from the Schur complement of the final KKT system
+    /// ([`Solver::kkt_schur_complement`]; `kkt_residual` is then its check's backward
+    /// error), not from the columns of `dz*/dtheta`.
+    pub schur_complement: bool,
 }
 
 /// The factorisation behind the sensitivities.
@@ -202,8 +206,10 @@ impl SensitivityWorkspace {
     /// The exact Hessian without `dz*/dtheta` (`primal_dual` off) is
     /// `L_theta,theta - B' K^-1 B`, `B = [L_x,theta ; g_theta]`, by
     /// [`Solver::kkt_schur_complement`]. When its check's backward error exceeds
-    /// [`KKT_RESIDUAL_LIMIT`] (or the factorisation is unavailable), the columns are
-    /// solved as above (refined, or by the LU) and the Hessian assembled from them.
+    /// [`KKT_RESIDUAL_LIMIT`], when the factor's growth predicts that it would (then the
+    /// complement is not even computed), or when the factorisation is unavailable, the
+    /// columns are solved as above (refined, or by the LU) and the Hessian assembled from
+    /// them; [`SensitivityResult::schur_complement`] tells which.
     ///
     /// # Errors
     /// As [`compute`].
@@ -230,6 +236,7 @@ impl SensitivityWorkspace {
         let want_dz = options.primal_dual || options.exact_hessian;
         out.kkt_residual = 0.0;
         out.kkt_source = KktSource::Solver;
+        out.schur_complement = false;
         out.exact_hessian.clear();
         out.dx_dtheta.clear();
         out.dlambda_dtheta.clear();
@@ -249,7 +256,8 @@ impl SensitivityWorkspace {
         if options.exact_hessian && !options.primal_dual && !self.own_kkt_only {
             // (every entry is written: no zeroing)
             self.schur.resize(p * p, 0.0);
-            match solver.kkt_schur_complement(&d.mixed, &d.constraints, p, &mut self.schur) {
+            let limit = KKT_RESIDUAL_LIMIT;
+            match solver.kkt_schur_complement(&d.mixed, &d.constraints, p, &mut self.schur, limit) {
                 Ok(err) if err <= KKT_RESIDUAL_LIMIT => {
                     // d2V = L_tt + B' dz = L_tt - B' K^-1 B.
                     let (h, lt, sc) = (&mut out.exact_hessian, &d.hessian, &self.schur);
@@ -262,6 +270,7 @@ impl SensitivityWorkspace {
                         }
                     }
                     out.kkt_residual = err;
+                    out.schur_complement = true;
                     return Ok(());
                 }
                 // inaccurate or unavailable here: the columns below

@@ -181,6 +181,7 @@ fn workspace_matches_compute_and_the_fallback() {
         let hessian = SensitivityOptions::HESSIAN;
         let schur = compute(&mut solver, &mut ocp, hessian).unwrap();
         assert_eq!(schur.kkt_source, KktSource::Solver);
+        assert!(schur.schur_complement);
         assert!(schur.kkt_residual <= 1e-10, "{}", schur.kkt_residual);
         assert!(schur.dx_dtheta.is_empty() && schur.dlambda_dtheta.is_empty());
         assert_eq!(schur.gradient, one_off.gradient);

@@ -131,6 +131,9 @@ pub(crate) struct FinalSystem {
     /// value), each column's first row of `C`,
     /// the columns ordered by it, and each column's position in that order.
     prod: Vec<f64>,
+    /// [`FinalSystem::growth`]'s work vectors (length `dim`).
+    growth_v: Vec<f64>,
+    growth_w: Vec<f64>,
     /// The check's `g` in the sorted order (length `ld`) and `Z g` (length `dim`).
     check_g: Vec<f64>,
     check_y: Vec<f64>,
@@ -853,7 +856,21 @@ impl FinalSystem {
     /// combination. A caller that needs more (or refined columns) solves the columns.
     /// Returns that backward error (`inf` when the factor is unusable or a value is not
     /// finite; `out` is then unspecified).
-    pub fn schur(&mut self, kkt: &KktMatrix, b: SparseColumns<'_>, out: &mut [f64]) -> f64 {
+    ///
+    /// First, though, the factor's growth `g` ([`FinalSystem::growth`]): when
+    /// `eps g > max_error`, nothing is computed and `eps g` is returned (`out`
+    /// unchanged). A first-order bound of a solve's backward error is a modest multiple
+    /// of `eps g`, and on the robot the two classes are far apart: under the learner's
+    /// exploration `g` was at most 204 on the 248 of 300 `Q` systems whose check then
+    /// read 4e-17 to 5e-16, and at least 4.2e9 on the 52 whose check read 5.6e-10 to
+    /// 2.8e-7 (tiny pivots), which need refined columns anyway.
+    pub fn schur(
+        &mut self,
+        kkt: &KktMatrix,
+        b: SparseColumns<'_>,
+        out: &mut [f64],
+        max_error: f64,
+    ) -> f64 {
         let nc = b.nc;
         let dim = kkt.dim;
         if !self.factored || out.len() != nc * nc {
@@ -861,6 +878,10 @@ impl FinalSystem {
         }
         if nc == 0 {
             return 0.0;
+        }
+        let predicted = f64::EPSILON * self.growth();
+        if predicted > max_error {
+            return predicted;
         }
         let ld = nc.div_ceil(8) * 8;
         fit(&mut self.sol, dim * ld);
@@ -1043,6 +1064,56 @@ impl FinalSystem {
         self.col_c[0] = cmax;
         self.apply(dim, Buffer::Sol, 8, Part::Backward);
         self.residual(dim, 8, 1)
+    }
+}
+
+impl FinalSystem {
+    /// The growth of the factor, `g = || |L| |D| |L'| ||_inf / ||A||_inf` (`|D|` with the
+    /// absolute values of its 2x2 blocks): the componentwise backward error of a solve
+    /// with an `L D L'` factor is bounded to first order by a modest multiple of
+    /// `eps |L| |D| |L'|` (Higham, *Accuracy and Stability of Numerical Algorithms*,
+    /// ch. 11), so `eps g` predicts the normwise one. Two passes over `L`.
+    pub fn growth(&mut self) -> f64 {
+        let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
+            return f64::INFINITY;
+        };
+        let dim = self.scale.len();
+        // v = |L'| 1, w = |D| v, r = |L| w; g = max r / ||A||.
+        let (v, w) = (&mut self.growth_v, &mut self.growth_w);
+        fit(v, dim);
+        fit(w, dim);
+        for (j, vj) in v[..dim].iter_mut().enumerate() {
+            *vj = 1.0
+                + parts.l[parts.l_ptr[j]..parts.l_ptr[j + 1]]
+                    .iter()
+                    .map(|x| x.abs())
+                    .sum::<f64>();
+        }
+        let mut t = 0;
+        while t < dim {
+            if let Some((d1, e, d2)) = parts.block(t) {
+                w[t] = d1.abs() * v[t] + e.abs() * v[t + 1];
+                w[t + 1] = e.abs() * v[t] + d2.abs() * v[t + 1];
+                t += 2;
+            } else {
+                w[t] = parts.d[t].abs() * v[t];
+                t += 1;
+            }
+        }
+        // r overwrites v (v is no longer needed): r_i = w_i + sum_j |L_ij| w_j
+        v[..dim].copy_from_slice(&w[..dim]);
+        for j in 0..dim {
+            let wj = w[j];
+            for p in parts.l_ptr[j]..parts.l_ptr[j + 1] {
+                v[parts.l_row[p]] += parts.l[p].abs() * wj;
+            }
+        }
+        let rmax = v[..dim].iter().fold(0.0f64, |a, &x| a.max(x));
+        if self.norm > 0.0 {
+            rmax / self.norm
+        } else {
+            f64::INFINITY
+        }
     }
 }
 

@@ -412,6 +412,13 @@ pub(crate) struct FactorParts<'a> {
 }
 
 impl FactorParts<'_> {
+    /// The 2x2 block `(d_t, e, d_{t+1})` of `D` that starts at position `t`, or `None`
+    /// when `t` is a 1x1 pivot (or the second position of a block).
+    pub fn block(&self, t: usize) -> Option<(f64, f64, f64)> {
+        (self.kind[t] == PAIR_FIRST && self.block[t])
+            .then(|| (self.d[t], self.off[t], self.d[t + 1]))
+    }
+
     /// The 2x2 block `[[d_t, e], [e, d_{t+1}]]` of `D` that starts at position `t`, as
     /// its inverse `(i11, i12, i22)`, or `None` when `t` is a 1x1 pivot (or the second
     /// position of a block).

@@ -763,6 +763,11 @@ impl Solver {
     /// and measured as [`Solver::solve_kkt`] measures a column: a check of the factor on
     /// these columns, not of each column. Callers that need more solve the columns.
     ///
+    /// Before any of it, the factor's growth `g` predicts the backward error as
+    /// `eps g` (module documentation of the final system): when that exceeds
+    /// `max_error`, nothing is computed, `out` is left as it is and `eps g` is
+    /// returned. Callers compare the result with `max_error` either way.
+    ///
     /// Allocates only when `ncols` (or the structure) grows beyond an earlier call.
     ///
     /// # Errors
@@ -775,6 +780,7 @@ impl Solver {
         b_g: &[(usize, usize, f64)],
         ncols: usize,
         out: &mut [f64],
+        max_error: f64,
     ) -> Result<f64, SolverError> {
         if out.len() != ncols * ncols {
             return Err(SolverError::DimensionMismatch {
@@ -812,6 +818,7 @@ impl Solver {
                 nc: ncols,
             },
             out,
+            max_error,
         );
         if !err.is_finite() {
             return Err(SolverError::KktUnavailable(
