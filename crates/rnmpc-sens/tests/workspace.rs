@@ -126,6 +126,21 @@ fn max_rel(a: &[f64], b: &[f64]) -> f64 {
         / scale
 }
 
+/// The allocations of one `compute_into` call.
+fn warm_allocations(
+    workspace: &mut SensitivityWorkspace,
+    solver: &mut Solver,
+    ocp: &mut RobotOcp,
+    options: SensitivityOptions,
+    result: &mut SensitivityResult,
+) -> usize {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    workspace
+        .compute_into(solver, ocp, options, result)
+        .unwrap();
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
 #[test]
 fn workspace_matches_compute_and_the_fallback() {
     let all = SensitivityOptions::default();
@@ -147,11 +162,7 @@ fn workspace_matches_compute_and_the_fallback() {
             .unwrap();
         assert_eq!(result, one_off);
         // A warm call (same structure, buffers sized) allocates nothing.
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
-        workspace
-            .compute_into(&mut solver, &mut ocp, all, &mut result)
-            .unwrap();
-        let allocated = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        let allocated = warm_allocations(&mut workspace, &mut solver, &mut ocp, all, &mut result);
         assert_eq!(
             allocated, 0,
             "k0 {k0}: a warm call allocated {allocated} times"
@@ -201,11 +212,8 @@ fn workspace_matches_compute_and_the_fallback() {
         workspace
             .compute_into(&mut solver, &mut ocp, hessian, &mut result)
             .unwrap();
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
-        workspace
-            .compute_into(&mut solver, &mut ocp, hessian, &mut result)
-            .unwrap();
-        let allocated = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        let allocated =
+            warm_allocations(&mut workspace, &mut solver, &mut ocp, hessian, &mut result);
         assert_eq!(
             allocated, 0,
             "k0 {k0}: a warm Hessian call allocated {allocated} times"
