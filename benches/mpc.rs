@@ -1,8 +1,9 @@
 //! Benchmarks of the robust NMPC on the robot (issue: robust NMPC and sensitivities):
 //! a cold solve, warm closed-loop solves along a lap of the real plant, the gradient and
-//! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused sensitivity
-//! workspace, and the final KKT factorisation alone), warm solves for `N = 30, 60`, and one learning update
-//! (100 transitions with their solves and sensitivities, the update and the projection).
+//! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused
+//! sensitivity workspace, and the final KKT factorisation alone), warm solves for
+//! `N = 30, 60`, and one learning update (100 transitions with their solves and
+//! sensitivities, the update and the projection).
 //!
 //! `cargo bench --bench mpc` measures; `cargo test --benches` runs each once (CI).
 

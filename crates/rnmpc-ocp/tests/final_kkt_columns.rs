@@ -1,7 +1,8 @@
 //! `Solver::solve_kkt_columns`: many right-hand sides of the final KKT system at once
 //! agree with one-column solves and with the exact matrix, on HS071, a banded chain with
 //! a fixed variable and a dense QP (a dense factor through the same row kernels); bad
-//! lengths are errors.
+//! lengths are errors. The Schur complement of sparse columns is `B'` times their
+//! solution.
 
 mod solver_common;
 
@@ -192,4 +193,121 @@ fn bad_lengths_and_zero_columns() {
     solver.factor_final_kkt().unwrap();
     solver.solve_kkt(&mut x2, &mut g2).unwrap();
     assert_eq!((x1, g1), (x2, g2));
+}
+
+/// `Solver::kkt_schur_complement` is `B' X` with `X` the columns' solution, exactly
+/// symmetric, with a small check; duplicates are summed.
+fn check_schur<P: Nlp>(name: &str, problem: &mut P, nc: usize) {
+    let mut solver = Solver::new(&*problem, Settings::default()).unwrap();
+    assert!(
+        solver.solve(problem, None).unwrap().status.is_success(),
+        "{name}"
+    );
+    let (n, m) = (problem.num_variables(), problem.num_constraints());
+    // a sparse B: about a third of the entries, one of them stated twice
+    let value = |t: usize| ((t * 7 % 11) as f64 - 5.0) * 0.3;
+    let (mut bx, mut bg) = (vec![0.0; n * nc], vec![0.0; m * nc]);
+    let (mut tx, mut tg) = (Vec::new(), Vec::new());
+    for j in 0..n {
+        for c in 0..nc {
+            if (j + 2 * c) % 3 == 0 {
+                bx[j * nc + c] += value(j * nc + c);
+                tx.push((j, c, value(j * nc + c)));
+            }
+        }
+    }
+    for i in 0..m {
+        for c in 0..nc {
+            if (i + c) % 2 == 0 {
+                bg[i * nc + c] += value(3 * i + c + 1);
+                tg.push((i, c, value(3 * i + c + 1)));
+            }
+        }
+    }
+    bx[0] += 0.25;
+    tx.push((0, 0, 0.25));
+    let (mut x, mut g) = (bx.clone(), bg.clone());
+    solver.solve_kkt_columns(&mut x, &mut g, nc, 1e-14).unwrap();
+    let mut reference = vec![0.0; nc * nc];
+    for a in 0..nc {
+        for b in 0..nc {
+            reference[a * nc + b] = (0..n).map(|j| bx[j * nc + a] * x[j * nc + b]).sum::<f64>()
+                + (0..m).map(|i| bg[i * nc + a] * g[i * nc + b]).sum::<f64>();
+        }
+    }
+    // With a limit, the factor's growth may already say no (then `out` is untouched);
+    // without one, the complement is computed.
+    let mut out = vec![f64::NAN; nc * nc];
+    let predicted = solver
+        .kkt_schur_complement(&tx, &tg, nc, &mut out, 1e-10)
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    if predicted > 1e-10 {
+        assert!(out.iter().all(|v| v.is_nan()), "{name}: out written");
+    }
+    let check = solver
+        .kkt_schur_complement(&tx, &tg, nc, &mut out, f64::INFINITY)
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    eprintln!("{name}: growth route {predicted:.1e}, check {check:.1e}");
+    // Where the growth passes, the check is small; where it does not (HS071's final
+    // factor has tiny pivots: check 2.7e-8 unrefined), the check is what it routed on.
+    if predicted <= 1e-10 {
+        assert!(check < 1e-12, "{name}: check {check}");
+    }
+    let scale = reference.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+    let tol = 1e-10f64.max(100.0 * check);
+    for a in 0..nc {
+        for b in 0..nc {
+            let d = (out[a * nc + b] - reference[a * nc + b]).abs();
+            assert!(d <= tol * scale, "{name}: ({a}, {b}): {d}");
+            assert_eq!(out[a * nc + b], out[b * nc + a], "{name}: symmetry");
+        }
+    }
+}
+
+#[test]
+fn schur_complement_is_b_transpose_times_the_columns() {
+    check_schur("HS071", &mut Hs071::default(), 5);
+    check_schur("chain", &mut Chain { n: 60, x0: 0.5 }, 9);
+    check_schur("dense QP", &mut DenseQp { n: 260 }, 17);
+}
+
+#[test]
+fn schur_complement_rejects_bad_input() {
+    let mut p = Hs071::default();
+    let mut solver = Solver::new(&p, Settings::default()).unwrap();
+    solver.solve(&mut p, None).unwrap();
+    let mut out = vec![0.0; 4];
+    assert!(matches!(
+        solver.kkt_schur_complement(&[], &[], 2, &mut [0.0; 3], 1e-10),
+        Err(SolverError::DimensionMismatch { what: "out", .. })
+    ));
+    assert!(matches!(
+        solver.kkt_schur_complement(&[(4, 0, 1.0)], &[], 2, &mut out, 1e-10),
+        Err(SolverError::ColumnEntryOutOfRange {
+            what: "b_x",
+            entry: 0,
+            row: 4,
+            ..
+        })
+    ));
+    assert!(matches!(
+        solver.kkt_schur_complement(&[], &[(0, 0, 1.0), (1, 2, 1.0)], 2, &mut out, 1e-10),
+        Err(SolverError::ColumnEntryOutOfRange {
+            what: "b_g",
+            entry: 1,
+            col: 2,
+            ..
+        })
+    ));
+    // no entries: the zero matrix; no columns: nothing
+    let mut out = vec![f64::NAN; 4];
+    assert_eq!(
+        solver.kkt_schur_complement(&[], &[], 2, &mut out, f64::INFINITY),
+        Ok(0.0)
+    );
+    assert!(out.iter().all(|v| *v == 0.0));
+    assert_eq!(
+        solver.kkt_schur_complement(&[], &[], 0, &mut [], 1e-10),
+        Ok(0.0)
+    );
 }

@@ -126,10 +126,8 @@ pub(crate) struct FinalSystem {
     /// and the column weights (length `ld`).
     sketch: Vec<f64>,
     weights: Vec<f64>,
-    /// [`FinalSystem::schur`]'s product (`nc x nc`), the width of each row of `W`, the
-    /// entries of `C` (row, column,
-    /// value), each column's first row of `C`,
-    /// the columns ordered by it, and each column's position in that order.
+    /// [`FinalSystem::schur`]'s product `W' D^-1 W` (`nc x nc`, column-major lower
+    /// triangle, in the sorted order).
     prod: Vec<f64>,
     /// [`FinalSystem::growth`]'s work vectors (length `dim`).
     growth_v: Vec<f64>,
@@ -141,8 +139,12 @@ pub(crate) struct FinalSystem {
     cmat: Vec<f64>,
     c_ld: usize,
     c_pos: Vec<usize>,
+    /// The columns of row `k` of `W` that the forward solve covers (a multiple of 8).
     widths: Vec<usize>,
+    /// The entries of `C`: (row, column, scaled value).
     entries: Vec<(usize, usize, f64)>,
+    /// Each column's first row in `C` (`dim` if empty), the columns sorted by it, and
+    /// each column's position in that order.
     first: Vec<usize>,
     order: Vec<usize>,
     slot: Vec<usize>,

@@ -759,9 +759,10 @@ impl Solver {
     /// This takes the forward solve of the factor alone (`W' D^-1 W`, `W = L^-1 P S B`,
     /// module documentation of the final system), half the triangular solves of
     /// [`Solver::solve_kkt_columns`] and no residual per column. Returns the backward
-    /// error of one combination of the columns with fixed pseudo-random signs, solved
-    /// and measured as [`Solver::solve_kkt`] measures a column: a check of the factor on
-    /// these columns, not of each column. Callers that need more solve the columns.
+    /// error of one combination of the columns with fixed pseudo-random signs, its
+    /// solution completed from the columns' forward solves and measured as
+    /// [`Solver::solve_kkt`] measures a column: a check of these columns together, not of
+    /// each column. Callers that need more solve the columns.
     ///
     /// Before any of it, the factor's growth `g` predicts the backward error as
     /// `eps g` (module documentation of the final system): when that exceeds
