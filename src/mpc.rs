@@ -105,8 +105,8 @@ pub fn warm_settings(cold: &Settings) -> Settings {
     }
 }
 
-/// The smallest bound multiplier of a warm start ([`warm_settings`]). Re-solving the
-/// 319 warm steps of a closed-loop lap of the robust NMPC, every value from `1e-10` to
+/// The smallest bound multiplier of a warm start ([`warm_settings`]). Re-solving (with
+/// a throwaway harness) the 319 warm steps of a closed-loop lap of the robust NMPC, every value from `1e-10` to
 /// `1e-16` takes 1158 to 1162 iterations in all (median 3 per solve), `1e-9` 1233,
 /// `1e-8` 1357 and `1e-6` 1330 (median 4); `1e-12` is the middle of that plateau.
 pub const WARM_MULT_BOUND_PUSH: f64 = 1e-12;

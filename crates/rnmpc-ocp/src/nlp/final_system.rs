@@ -129,7 +129,9 @@ pub(crate) struct FinalSystem {
     /// [`FinalSystem::schur`]'s product `W' D^-1 W` (`nc x nc`, column-major lower
     /// triangle, in the sorted order).
     prod: Vec<f64>,
-    /// [`FinalSystem::growth`]'s work vectors (length `dim`).
+    /// [`FinalSystem::growth`] of the current factor, once computed, and its work
+    /// vectors (length `dim`).
+    growth: Option<f64>,
     growth_v: Vec<f64>,
     growth_w: Vec<f64>,
     /// The check's `g` in the sorted order (length `ld`) and `Z g` (length `dim`).
@@ -335,89 +337,92 @@ impl WithSimd for TriangularSolves<'_> {
             mut scaled,
         } = self;
         let dim = l_ptr.len() - 1;
-        for i in 0..if part == Part::Backward { 0 } else { dim } {
-            let (head, tail) = work.split_at_mut(i * ld);
-            let range = l_row_ptr[i]..l_row_ptr[i + 1];
-            let base = &src[i * ld..(i + 1) * ld];
-            let width = if widths.is_empty() { ld } else { widths[i] };
-            if range.is_empty() {
-                tail[..width].copy_from_slice(&base[..width]);
-            } else {
-                let (cols, coefs) = (&l_row_col[range.clone()], &l_row_val[range]);
+        if part != Part::Backward {
+            for i in 0..dim {
+                let (head, tail) = work.split_at_mut(i * ld);
+                let range = l_row_ptr[i]..l_row_ptr[i + 1];
+                let base = &src[i * ld..(i + 1) * ld];
+                let width = if widths.is_empty() { ld } else { widths[i] };
+                if range.is_empty() {
+                    tail[..width].copy_from_slice(&base[..width]);
+                } else {
+                    let (cols, coefs) = (&l_row_col[range.clone()], &l_row_val[range]);
+                    gather::<S>(
+                        &mut tail[..ld],
+                        Some(base),
+                        1.0,
+                        head,
+                        ld,
+                        width,
+                        0,
+                        cols,
+                        coefs,
+                    );
+                }
+                tail[width..ld].fill(0.0);
+                if let Some(z) = scaled.as_deref_mut() {
+                    // D^-1 of the rows finished: a 1x1 pivot's, or a 2x2 block's two at its
+                    // second row
+                    if let Some(Some((i11, i12, i22))) = i.checked_sub(1).map(|t| blocks[t]) {
+                        let (w1, w2) = work[(i - 1) * ld..(i + 1) * ld].split_at(ld);
+                        let (z1, z2) = z[(i - 1) * ld..(i + 1) * ld].split_at_mut(ld);
+                        for q in 0..ld {
+                            let (u, v) = (w1[q], w2[q]);
+                            z1[q] = i11 * u + i12 * v;
+                            z2[q] = i12 * u + i22 * v;
+                        }
+                    } else if blocks[i].is_none() {
+                        let s = dinv[i];
+                        for (zq, wq) in z[i * ld..(i + 1) * ld]
+                            .iter_mut()
+                            .zip(&work[i * ld..(i + 1) * ld])
+                        {
+                            *zq = s * wq;
+                        }
+                    }
+                }
+            }
+        }
+        if part == Part::All {
+            let mut t = 0;
+            while t < dim {
+                if let Some((i11, i12, i22)) = blocks[t] {
+                    let (first, second) = work[t * ld..(t + 2) * ld].split_at_mut(ld);
+                    for (a, b) in first.iter_mut().zip(second.iter_mut()) {
+                        let (u, v) = (*a, *b);
+                        *a = i11 * u + i12 * v;
+                        *b = i12 * u + i22 * v;
+                    }
+                    t += 2;
+                } else {
+                    let s = dinv[t];
+                    for a in &mut work[t * ld..(t + 1) * ld] {
+                        *a *= s;
+                    }
+                    t += 1;
+                }
+            }
+        }
+        if part != Part::Forward {
+            for k in (0..dim).rev() {
+                let range = l_ptr[k]..l_ptr[k + 1];
+                if range.is_empty() {
+                    continue;
+                }
+                let (head, tail) = work.split_at_mut((k + 1) * ld);
+                let (cols, coefs) = (&l_row[range.clone()], &l[range]);
                 gather::<S>(
-                    &mut tail[..ld],
-                    Some(base),
+                    &mut head[k * ld..],
+                    None,
                     1.0,
-                    head,
+                    tail,
                     ld,
-                    width,
-                    0,
+                    ld,
+                    k + 1,
                     cols,
                     coefs,
                 );
             }
-            tail[width..ld].fill(0.0);
-            if let Some(z) = scaled.as_deref_mut() {
-                // D^-1 of the rows finished: a 1x1 pivot's, or a 2x2 block's two at its
-                // second row
-                if let Some(Some((i11, i12, i22))) = i.checked_sub(1).map(|t| blocks[t]) {
-                    let (w1, w2) = work[(i - 1) * ld..(i + 1) * ld].split_at(ld);
-                    let (z1, z2) = z[(i - 1) * ld..(i + 1) * ld].split_at_mut(ld);
-                    for q in 0..ld {
-                        let (u, v) = (w1[q], w2[q]);
-                        z1[q] = i11 * u + i12 * v;
-                        z2[q] = i12 * u + i22 * v;
-                    }
-                } else if blocks[i].is_none() {
-                    let s = dinv[i];
-                    for (zq, wq) in z[i * ld..(i + 1) * ld]
-                        .iter_mut()
-                        .zip(&work[i * ld..(i + 1) * ld])
-                    {
-                        *zq = s * wq;
-                    }
-                }
-            }
-        }
-        if part == Part::Forward {
-            return;
-        }
-        let mut t = if part == Part::Backward { dim } else { 0 };
-        while t < dim {
-            if let Some((i11, i12, i22)) = blocks[t] {
-                let (first, second) = work[t * ld..(t + 2) * ld].split_at_mut(ld);
-                for (a, b) in first.iter_mut().zip(second.iter_mut()) {
-                    let (u, v) = (*a, *b);
-                    *a = i11 * u + i12 * v;
-                    *b = i12 * u + i22 * v;
-                }
-                t += 2;
-            } else {
-                let s = dinv[t];
-                for a in &mut work[t * ld..(t + 1) * ld] {
-                    *a *= s;
-                }
-                t += 1;
-            }
-        }
-        for k in (0..dim).rev() {
-            let range = l_ptr[k]..l_ptr[k + 1];
-            if range.is_empty() {
-                continue;
-            }
-            let (head, tail) = work.split_at_mut((k + 1) * ld);
-            let (cols, coefs) = (&l_row[range.clone()], &l[range]);
-            gather::<S>(
-                &mut head[k * ld..],
-                None,
-                1.0,
-                tail,
-                ld,
-                ld,
-                k + 1,
-                cols,
-                coefs,
-            );
         }
     }
 }
@@ -610,6 +615,7 @@ impl FinalSystem {
     /// it (module docs). False when a value is not finite or a pivot is singular.
     pub fn factor(&mut self, kkt: &mut KktMatrix) -> bool {
         self.factored = false;
+        self.growth = None;
         if kkt.ref_values.iter().any(|v| !v.is_finite()) {
             return false;
         }
@@ -863,9 +869,10 @@ impl FinalSystem {
     /// `eps g > max_error`, nothing is computed and `eps g` is returned (`out`
     /// unchanged). A first-order bound of a solve's backward error is a modest multiple
     /// of `eps g`, and on the robot the two classes are far apart: under the learner's
-    /// exploration `g` was at most 204 on the 248 of 300 `Q` systems whose check then
-    /// read 4e-17 to 5e-16, and at least 4.2e9 on the 52 whose check read 5.6e-10 to
-    /// 2.8e-7 (tiny pivots), which need refined columns anyway.
+    /// exploration (an instrumented `rl-rnmpc learn --transitions 300`) `g` was at most
+    /// 204 on the 248 of 300 `Q` systems whose check then read 4e-17 to 5e-16, and at
+    /// least 4.2e9 on the 52 whose check read 5.6e-10 to 2.8e-7 (tiny pivots), which need
+    /// refined columns anyway.
     pub fn schur(
         &mut self,
         kkt: &KktMatrix,
@@ -1074,8 +1081,12 @@ impl FinalSystem {
     /// absolute values of its 2x2 blocks): the componentwise backward error of a solve
     /// with an `L D L'` factor is bounded to first order by a modest multiple of
     /// `eps |L| |D| |L'|` (Higham, *Accuracy and Stability of Numerical Algorithms*,
-    /// ch. 11), so `eps g` predicts the normwise one. Two passes over `L`.
+    /// ch. 11), so `eps g` predicts the normwise one. Two passes over `L`, once per
+    /// factorisation.
     pub fn growth(&mut self) -> f64 {
+        if let Some(g) = self.growth {
+            return g;
+        }
         let Some(parts) = self.factor.as_ref().and_then(KktMatrix::factor_parts) else {
             return f64::INFINITY;
         };
@@ -1111,11 +1122,13 @@ impl FinalSystem {
             }
         }
         let rmax = v[..dim].iter().fold(0.0f64, |a, &x| a.max(x));
-        if self.norm > 0.0 {
+        let g = if self.norm > 0.0 {
             rmax / self.norm
         } else {
             f64::INFINITY
-        }
+        };
+        self.growth = Some(g);
+        g
     }
 }
 

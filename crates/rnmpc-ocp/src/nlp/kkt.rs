@@ -423,13 +423,10 @@ impl FactorParts<'_> {
     /// its inverse `(i11, i12, i22)`, or `None` when `t` is a 1x1 pivot (or the second
     /// position of a block).
     pub fn block_inverse(&self, t: usize) -> Option<(f64, f64, f64)> {
-        if self.kind[t] == PAIR_FIRST && self.block[t] {
-            let (d1, d2, e) = (self.d[t], self.d[t + 1], self.off[t]);
+        self.block(t).map(|(d1, e, d2)| {
             let det = d1 * d2 - e * e;
-            Some((d2 / det, -e / det, d1 / det))
-        } else {
-            None
-        }
+            (d2 / det, -e / det, d1 / det)
+        })
     }
 }
 

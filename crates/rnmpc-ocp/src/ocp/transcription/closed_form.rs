@@ -82,9 +82,7 @@ impl<F: Dynamics, L, T, H> YFunction for DynamicsOutputs<'_, F, L, T, H> {
     fn eval<S: Scalar>(&self, y: &[S], out: &mut [S]) {
         let (nx, nu) = (self.core.layout.nx, self.core.layout.nu);
         let d: Small<S> = self.d.iter().map(|&v| S::cst(v)).collect();
-        let (xn, rest) = out.split_at_mut(nx);
-        let (jx, rest) = rest.split_at_mut(nx * nx);
-        let (ju, jd) = rest.split_at_mut(nx * nu);
+        let (xn, jx, ju, jd) = split_model_outputs(out, nx, nu);
         self.core
             .model
             .dynamics
@@ -93,9 +91,7 @@ impl<F: Dynamics, L, T, H> YFunction for DynamicsOutputs<'_, F, L, T, H> {
     fn eval_jet<const N: usize>(&self, y: &[Jet<N>], out: &mut [Jet<N>]) -> bool {
         let (nx, nu) = (self.core.layout.nx, self.core.layout.nu);
         let d: Small<Jet<N>> = self.d.iter().map(|&v| Jet::cst(v)).collect();
-        let (xn, rest) = out.split_at_mut(nx);
-        let (jx, rest) = rest.split_at_mut(nx * nx);
-        let (ju, jd) = rest.split_at_mut(nx * nu);
+        let (xn, jx, ju, jd) = split_model_outputs(out, nx, nu);
         self.core
             .model
             .dynamics
@@ -459,6 +455,19 @@ impl Work {
             }
         }
     }
+}
+
+/// The model's outputs `[f | df/dx | df/du | df/dd]` (row-major blocks) split into
+/// `f` (`nx`), `df/dx` (`nx x nx`), `df/du` (`nx x nu`) and the rest, `df/dd`.
+pub(super) fn split_model_outputs<T>(
+    out: &mut [T],
+    nx: usize,
+    nu: usize,
+) -> (&mut [T], &mut [T], &mut [T], &mut [T]) {
+    let (xn, rest) = out.split_at_mut(nx);
+    let (jx, rest) = rest.split_at_mut(nx * nx);
+    let (ju, jd) = rest.split_at_mut(nx * nu);
+    (xn, jx, ju, jd)
 }
 
 /// `out = a b` (`m x k` times `k x n`, row-major).

@@ -49,7 +49,7 @@ use rnmpc_model::covariance::{packed_index, packed_len, unpack_symmetric as unpa
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
-use super::closed_form::{dot, matmul, mult};
+use super::closed_form::{dot, matmul, mult, split_model_outputs};
 use super::{Buf, Core, RobustOcp, guarded_sqrt, param_offsets};
 use crate::ocp::config::Margin;
 
@@ -97,9 +97,7 @@ where
     /// `[f | df/dx | df/du | df/dd]` at `w = (x, u, d)`.
     fn model_outputs<S: Scalar>(&self, w: &[S], out: &mut [S]) {
         let (nx, nu, nd) = (self.layout.nx, self.layout.nu, self.layout.nd);
-        let (xn, rest) = out.split_at_mut(nx);
-        let (jx, rest) = rest.split_at_mut(nx * nx);
-        let (ju, jd) = rest.split_at_mut(nx * nu);
+        let (xn, jx, ju, jd) = split_model_outputs(out, nx, nu);
         let (x, rest) = w.split_at(nx);
         let (u, d) = rest.split_at(nu);
         self.model
