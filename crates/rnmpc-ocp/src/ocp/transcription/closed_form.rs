@@ -541,7 +541,7 @@ fn feedback_gradients<D: Dims>(
 
 /// `A = df/dx - df/du K` of `jx` (`nx x nx`) and `ju` (`nx x nu`) into `a`.
 #[inline(always)]
-fn closed_loop<D: Dims>(dims: D, gain: &[f64], jx: &[f64], ju: &[f64], a: &mut [f64]) {
+pub(super) fn closed_loop<D: Dims>(dims: D, gain: &[f64], jx: &[f64], ju: &[f64], a: &mut [f64]) {
     let (nx, nu) = (dims.nx(), dims.nu());
     let (gain, jx, ju, a) = (
         &gain[..nu * nx],
@@ -591,7 +591,7 @@ fn add_sym(hess: &mut [f64], nz: usize, a: usize, c: usize, v: f64) {
 /// the small loops and drops most bounds checks. The same code serves both; the robot's
 /// `(3, 2, 3)` takes the constant path (about half the instructions), any other model the
 /// run-time one.
-trait Dims: Copy {
+pub(super) trait Dims: Copy {
     fn nx(self) -> usize;
     fn nu(self) -> usize;
     fn nd(self) -> usize;
@@ -599,7 +599,7 @@ trait Dims: Copy {
 
 /// Dimensions known at run time.
 #[derive(Debug, Clone, Copy)]
-struct RuntimeDims(usize, usize, usize);
+pub(super) struct RuntimeDims(pub(super) usize, pub(super) usize, pub(super) usize);
 
 impl Dims for RuntimeDims {
     #[inline(always)]
@@ -618,7 +618,7 @@ impl Dims for RuntimeDims {
 
 /// Dimensions known at compile time.
 #[derive(Debug, Clone, Copy)]
-struct FixedDims<const NX: usize, const NU: usize, const ND: usize>;
+pub(super) struct FixedDims<const NX: usize, const NU: usize, const ND: usize>;
 
 impl<const NX: usize, const NU: usize, const ND: usize> Dims for FixedDims<NX, NU, ND> {
     #[inline(always)]
@@ -648,6 +648,7 @@ macro_rules! with_dims {
         }
     }};
 }
+pub(super) use with_dims;
 
 /// Which derivatives of the stage to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1269,7 +1270,7 @@ where
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::super::{OcpModel, RobustOcp};
     use super::*;
     use crate::ocp::{FeedbackGain, Margin, OcpConfig, Scheme};
@@ -1356,7 +1357,7 @@ mod tests {
     /// The constant-dimension kernels give the run-time ones' results (the robot takes
     /// the constant path everywhere else, so this is what tests the run-time path).
     /// A small robust robot OCP with obstacle margins and `Lambda != 0`.
-    fn robot_ocp()
+    pub(in crate::ocp::transcription) fn robot_ocp()
     -> RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles> {
         robot_ocp_with(DisturbedUnicycle::new(0.2), robot_obstacles())
     }

@@ -49,7 +49,9 @@ use rnmpc_model::covariance::{packed_index, packed_len, unpack_symmetric as unpa
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
-use super::closed_form::{dot, matmul, mult, split_model_outputs};
+use super::closed_form::{
+    Dims, FixedDims, RuntimeDims, closed_loop, dot, matmul, mult, split_model_outputs, with_dims,
+};
 use super::{Buf, Core, RobustOcp, guarded_sqrt, param_offsets};
 use crate::ocp::config::Margin;
 
@@ -79,6 +81,7 @@ pub struct ThetaDerivativesMut<'a> {
 }
 
 /// `(X' Z + Z' X)_bc` for `nx x q` `X`, `Z` (with `Z = N Y`: `(X' N Y + Y' N X)_bc`).
+#[inline(always)]
 fn sym_xz(nx: usize, q: usize, x: &[f64], z: &[f64], b: usize, c: usize) -> f64 {
     let mut acc = 0.0;
     for i in 0..nx {
@@ -119,8 +122,9 @@ where
     /// `grad` (`np`), and with `second`: `hess` (`np x np`), `mixed` (`nz x np`) and
     /// `rows` (`(nh + nx + ns) x np`: obstacle, dynamics, covariance rows).
     #[allow(clippy::too_many_arguments)] // the stage and its four accumulators
-    fn stage_parameter_blocks(
+    fn stage_parameter_blocks<D: Dims>(
         &self,
+        dims: D,
         k: usize,
         x: &[f64],
         lambda: &[f64],
@@ -131,7 +135,7 @@ where
         rows: &mut [f64],
     ) {
         let l = &self.layout;
-        let (nx, nu, nd, ns) = (l.nx, l.nu, l.nd, l.ns);
+        let (nx, nu, nd, ns) = (dims.nx(), dims.nu(), dims.nd(), l.ns);
         let n = l.horizon;
         let po = param_offsets(nx, nd);
         let np = po.len;
@@ -167,17 +171,19 @@ where
         }
         // sigma, through the tightened rows.
         if l.robust() && k >= 1 {
-            self.sigma_blocks(k, &z, &p, ny, lambda, second, grad, hess, mixed, rows);
+            self.sigma_blocks(dims, k, &z, &p, ny, lambda, second, grad, hess, mixed, rows);
         }
         if k < n {
-            self.model_parameter_blocks(k, &z, &p, sig, lambda, second, grad, hess, mixed, rows);
+            let blocks = (grad, hess, mixed, rows);
+            self.model_parameter_blocks(dims, k, &z, &p, sig, lambda, second, blocks);
         }
     }
 
     /// The `sigma` entries (module docs).
     #[allow(clippy::too_many_arguments)] // the stage and its four accumulators
-    fn sigma_blocks(
+    fn sigma_blocks<D: Dims>(
         &self,
+        dims: D,
         k: usize,
         z: &[f64],
         p: &[f64],
@@ -190,7 +196,7 @@ where
         rows: &mut [f64],
     ) {
         let l = &self.layout;
-        let (nx, nd, nh) = (l.nx, l.nd, l.nh);
+        let (nx, nd, nh) = (dims.nx(), dims.nd(), l.nh);
         let po = param_offsets(nx, nd);
         let np = po.len;
         let a_s = po.sigma;
@@ -258,23 +264,23 @@ where
         }
     }
 
-    /// The `d` and `Lambda` entries, `k < N` (module docs).
-    #[allow(clippy::too_many_arguments)] // the stage and its four accumulators
-    fn model_parameter_blocks(
+    /// The `d` and `Lambda` entries, `k < N` (module docs), added to the stage's
+    /// accumulators `(grad, hess, mixed, rows)`.
+    #[allow(clippy::too_many_arguments)] // the stage, its parameters and accumulators
+    fn model_parameter_blocks<D: Dims>(
         &self,
+        dims: D,
         k: usize,
         z: &[f64],
         p: &[f64],
         sig: &[f64],
         lambda: &[f64],
         second: bool,
-        grad: &mut [f64],
-        hess: &mut [f64],
-        mixed: &mut [f64],
-        rows: &mut [f64],
+        (grad, hess, mixed, rows): (&mut [f64], &mut [f64], &mut [f64], &mut [f64]),
     ) {
         let l = &self.layout;
-        let (nx, nu, nd, nh, ns) = (l.nx, l.nu, l.nd, l.nh, l.ns);
+        let (nx, nu, nd) = (dims.nx(), dims.nu(), dims.nd());
+        let (nh, ns) = (l.nh, l.ns);
         let po = param_offsets(nx, nd);
         let np = po.len;
         let ny = nx + nu;
@@ -295,78 +301,77 @@ where
         // at `sy * nd + packed_index(nd, e, f)`.
         let ndir = sy + nd;
         let npair = sy * nd + packed_len(nd);
-        let mut d1: Mid<f64> = SmallVec::from_elem(0.0, ndir * len);
-        let mut d2: Big<f64> = SmallVec::new();
+        let mut d1_buf: Mid<f64> = SmallVec::from_elem(0.0, ndir * len);
+        let mut d2_buf: Big<f64> = SmallVec::new();
+        if second {
+            d2_buf.resize(npair * len, 0.0);
+        }
+        // slices, not the small vectors (whose every index checks where they live)
+        let (d1, d2) = (&mut d1_buf[..], &mut d2_buf[..]);
         let mut od: Stack<HyperDual64> = SmallVec::from_elem(HyperDual64::from_re(0.0), len);
         let mut wd: Small<HyperDual64> = w0.iter().map(|&t| HyperDual64::from_re(t)).collect();
-        let pass =
-            |wd: &mut Small<HyperDual64>, od: &mut Stack<HyperDual64>, a: usize, e: usize| {
-                wd[a].eps1 = 1.0;
-                wd[e].eps2 = 1.0;
-                self.model_outputs(wd, od);
-                wd[a].eps1 = 0.0;
-                wd[e].eps2 = 0.0;
-            };
+        // one pass along (a, e): its first derivatives (along a) into `first`, if any,
+        // and its second ones into `pair`, if any
+        let mut pass = |a: usize, e: usize, first: Option<&mut [f64]>, pair: Option<&mut [f64]>| {
+            wd[a].eps1 = 1.0;
+            wd[e].eps2 = 1.0;
+            self.model_outputs(&wd, &mut od);
+            wd[a].eps1 = 0.0;
+            wd[e].eps2 = 0.0;
+            if let Some(dst) = first {
+                for (o, v) in dst[..len].iter_mut().zip(od.iter()) {
+                    *o = v.eps1;
+                }
+            }
+            if let Some(dst) = pair {
+                for (o, v) in dst[..len].iter_mut().zip(od.iter()) {
+                    *o = v.eps1eps2;
+                }
+            }
+        };
         if second {
-            d2.resize(npair * len, 0.0);
+            let (d1y, d1d) = d1.split_at_mut(sy * len);
+            let (d2y, d2d) = d2.split_at_mut(sy * nd * len);
             for (ia, &a) in ydirs.iter().enumerate() {
                 for e in 0..nd {
-                    pass(&mut wd, &mut od, a, ny + e);
+                    let first = (e == 0).then(|| &mut d1y[ia * len..(ia + 1) * len]);
                     let t = ia * nd + e;
-                    for (o, v) in d2[t * len..(t + 1) * len].iter_mut().zip(od.iter()) {
-                        *o = v.eps1eps2;
-                    }
-                    if e == 0 {
-                        for (o, v) in d1[ia * len..(ia + 1) * len].iter_mut().zip(od.iter()) {
-                            *o = v.eps1;
-                        }
-                    }
+                    pass(a, ny + e, first, Some(&mut d2y[t * len..(t + 1) * len]));
                 }
             }
             for e in 0..nd {
                 for f in e..nd {
-                    pass(&mut wd, &mut od, ny + e, ny + f);
-                    let t = sy * nd + packed_index(nd, e, f);
-                    for (o, v) in d2[t * len..(t + 1) * len].iter_mut().zip(od.iter()) {
-                        *o = v.eps1eps2;
-                    }
-                    if e == f {
-                        let i = sy + e;
-                        for (o, v) in d1[i * len..(i + 1) * len].iter_mut().zip(od.iter()) {
-                            *o = v.eps1;
-                        }
-                    }
+                    let first = (e == f).then(|| &mut d1d[e * len..(e + 1) * len]);
+                    let t = packed_index(nd, e, f);
+                    pass(
+                        ny + e,
+                        ny + f,
+                        first,
+                        Some(&mut d2d[t * len..(t + 1) * len]),
+                    );
                 }
             }
         } else {
             for e in 0..nd {
-                pass(&mut wd, &mut od, ny + e, ny + e);
                 let i = sy + e;
-                for (o, v) in d1[i * len..(i + 1) * len].iter_mut().zip(od.iter()) {
-                    *o = v.eps1;
-                }
+                pass(ny + e, ny + e, Some(&mut d1[i * len..(i + 1) * len]), None);
             }
         }
         // A = df/dx - df/du K and B = df/dd of an output vector.
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
         let ab_of = |src: &[f64], a: &mut [f64], b: &mut [f64]| {
-            for i in 0..nx {
-                for j in 0..nx {
-                    let mut t = src[jx_at + i * nx + j];
-                    for c in 0..nu {
-                        t -= src[ju_at + i * nu + c] * gain[c * nx + j];
-                    }
-                    a[i * nx + j] = t;
-                }
-            }
+            closed_loop(dims, gain, &src[jx_at..], &src[ju_at..], a);
             b[..nx * nd].copy_from_slice(&src[jd_at..jd_at + nx * nd]);
         };
         let (nxx, nxd) = (nx * nx, nx * nd);
-        let mut a0: Small<f64> = SmallVec::from_elem(0.0, nxx);
-        let mut b0: Small<f64> = SmallVec::from_elem(0.0, nxd);
-        ab_of(&out0, &mut a0, &mut b0);
-        let mut ad: Mid<f64> = SmallVec::from_elem(0.0, ndir * nxx);
-        let mut bd: Mid<f64> = SmallVec::from_elem(0.0, ndir * nxd);
+        let mut mats = [0.0f64; 2 * 64];
+        let (a0, b0) = mats.split_at_mut(64);
+        let (a0, b0) = (&mut a0[..nxx], &mut b0[..nxd]);
+        ab_of(&out0, a0, b0);
+        let (a0, b0) = (&*a0, &*b0);
+        let mut ad_buf: Mid<f64> = SmallVec::from_elem(0.0, ndir * nxx);
+        let mut bd_buf: Mid<f64> = SmallVec::from_elem(0.0, ndir * nxd);
+        let (ad, bd) = (&mut ad_buf[..], &mut bd_buf[..]);
         for i in 0..ndir {
             if !second && i < sy {
                 continue;
@@ -377,6 +382,7 @@ where
                 &mut bd[i * nxd..(i + 1) * nxd],
             );
         }
+        let (ad, bd) = (&*ad, &*bd);
         // Dynamics rows -f: g_d = -B, L_d = -nu' B, second derivatives -nu' f_ae.
         for e in 0..nd {
             let col = po.dbar + e;
@@ -419,23 +425,33 @@ where
                 nm[i * nx + j] = if i == j { t } else { 0.5 * t };
             }
         }
+        let nm = &*nm;
         let nl = packed_len(nd);
         let mut lam = [0.0f64; 64];
         let lam = &mut lam[..nd * nd];
         unpack(nd, &p[po.lambda..po.lambda + nl], lam);
+        let lam = &*lam;
         // Products reused by every trace: tr(N X S Y') = <X, N Y S> (N, S symmetric).
-        let mut p0: Small<f64> = SmallVec::from_elem(0.0, nxx);
-        let mut q0: Small<f64> = SmallVec::from_elem(0.0, nxd);
-        let mut na0: Small<f64> = SmallVec::from_elem(0.0, nxx);
-        let mut nb0: Small<f64> = SmallVec::from_elem(0.0, nxd);
-        let mut tmp: Small<f64> = SmallVec::from_elem(0.0, nxx.max(nxd));
-        matmul(nx, nx, nx, nm, &a0, &mut na0);
-        matmul(nx, nx, nx, &na0, sig, &mut p0);
-        matmul(nx, nx, nd, nm, &b0, &mut nb0);
-        matmul(nx, nd, nd, &nb0, lam, &mut q0);
+        let mut prods = [0.0f64; 5 * 64];
+        let (p0, rest) = prods.split_at_mut(64);
+        let (q0, rest) = rest.split_at_mut(64);
+        let (na0, rest) = rest.split_at_mut(64);
+        let (nb0, tmp) = rest.split_at_mut(64);
+        let (p0, q0, na0, nb0) = (
+            &mut p0[..nxx],
+            &mut q0[..nxd],
+            &mut na0[..nxx],
+            &mut nb0[..nxd],
+        );
+        matmul(nx, nx, nx, nm, a0, na0);
+        matmul(nx, nx, nx, na0, sig, p0);
+        matmul(nx, nx, nd, nm, b0, nb0);
+        matmul(nx, nd, nd, nb0, lam, q0);
+        let (p0, q0, na0, nb0) = (&*p0, &*q0, &*na0, &*nb0);
         // Per direction e of d: N A_e S and N B_e Lambda.
-        let mut pe: Mid<f64> = SmallVec::from_elem(0.0, nd * nxx);
-        let mut qe: Mid<f64> = SmallVec::from_elem(0.0, nd * nxd);
+        let mut pe_buf: Mid<f64> = SmallVec::from_elem(0.0, nd * nxx);
+        let mut qe_buf: Mid<f64> = SmallVec::from_elem(0.0, nd * nxd);
+        let (pe, qe) = (&mut pe_buf[..], &mut qe_buf[..]);
         for e in 0..nd {
             let i = sy + e;
             let (ae, be) = (&ad[i * nxx..(i + 1) * nxx], &bd[i * nxd..(i + 1) * nxd]);
@@ -458,13 +474,15 @@ where
                 &mut qe[e * nxd..(e + 1) * nxd],
             );
         }
+        let (pe, qe) = (&*pe, &*qe);
         // d entries: gradient and rows.
-        let mut me: Small<f64> = SmallVec::from_elem(0.0, nxx);
+        let mut me = [0.0f64; 64];
+        let me = &mut me[..nxx];
         for e in 0..nd {
             let i = sy + e;
             let (ae, be) = (&ad[i * nxx..(i + 1) * nxx], &bd[i * nxd..(i + 1) * nxd]);
             let col = po.dbar + e;
-            grad[col] -= 2.0 * (dot(ae, &p0) + dot(be, &q0));
+            grad[col] -= 2.0 * (dot(ae, p0) + dot(be, q0));
             if second {
                 // M_e = A_e S A' + B_e Lambda B'; rows -(M_e + M_e')_pr.
                 matmul(nx, nx, nx, ae, sig, &mut tmp[..nxx]);
@@ -525,16 +543,17 @@ where
             return;
         }
         // Second derivatives with a d entry: y-d and d-d pairs.
-        let (mut a2, mut b2): (Small<f64>, Small<f64>) =
-            (SmallVec::from_elem(0.0, nxx), SmallVec::from_elem(0.0, nxd));
+        let mut second_ab = [0.0f64; 2 * 64];
+        let (a2, b2) = second_ab.split_at_mut(64);
+        let (a2, b2) = (&mut a2[..nxx], &mut b2[..nxd]);
         for (ia, &a) in ydirs.iter().enumerate() {
             let (aa, ba) = (&ad[ia * nxx..(ia + 1) * nxx], &bd[ia * nxd..(ia + 1) * nxd]);
             for e in 0..nd {
                 let t = ia * nd + e;
-                ab_of(&d2[t * len..(t + 1) * len], &mut a2, &mut b2);
-                let v = dot(&a2, &p0)
+                ab_of(&d2[t * len..(t + 1) * len], a2, b2);
+                let v = dot(a2, p0)
                     + dot(aa, &pe[e * nxx..(e + 1) * nxx])
-                    + dot(&b2, &q0)
+                    + dot(b2, q0)
                     + dot(ba, &qe[e * nxd..(e + 1) * nxd]);
                 mixed[a * np + po.dbar + e] -= 2.0 * v;
             }
@@ -544,11 +563,11 @@ where
                 let ie = sy + e;
                 let (ae, be) = (&ad[ie * nxx..(ie + 1) * nxx], &bd[ie * nxd..(ie + 1) * nxd]);
                 let t = sy * nd + packed_index(nd, e, f);
-                ab_of(&d2[t * len..(t + 1) * len], &mut a2, &mut b2);
+                ab_of(&d2[t * len..(t + 1) * len], a2, b2);
                 let v = -2.0
-                    * (dot(&a2, &p0)
+                    * (dot(a2, p0)
                         + dot(ae, &pe[f * nxx..(f + 1) * nxx])
-                        + dot(&b2, &q0)
+                        + dot(b2, q0)
                         + dot(be, &qe[f * nxd..(f + 1) * nxd]));
                 hess[(po.dbar + e) * np + po.dbar + f] += v;
                 if e != f {
@@ -565,7 +584,7 @@ where
                     for rr in pp..nx {
                         let q = ny + packed_index(nx, pp, rr);
                         mixed[q * np + po.dbar + e] -=
-                            mult(pp, rr) * sym_xz(nx, nx, ae, &na0, pp, rr);
+                            mult(pp, rr) * sym_xz(nx, nx, ae, na0, pp, rr);
                     }
                 }
             }
@@ -577,13 +596,119 @@ where
                 let mb = mult(bb, cc);
                 for (ia, &a) in ydirs.iter().enumerate() {
                     let ba = &bd[ia * nxd..(ia + 1) * nxd];
-                    mixed[a * np + col] -= mb * sym_xz(nx, nd, ba, &nb0, bb, cc);
+                    mixed[a * np + col] -= mb * sym_xz(nx, nd, ba, nb0, bb, cc);
                 }
                 for e in 0..nd {
                     let be = &bd[(sy + e) * nxd..(sy + e + 1) * nxd];
-                    let v = -mb * sym_xz(nx, nd, be, &nb0, bb, cc);
+                    let v = -mb * sym_xz(nx, nd, be, nb0, bb, cc);
                     hess[col * np + po.dbar + e] += v;
                     hess[(po.dbar + e) * np + col] += v;
+                }
+            }
+        }
+    }
+    /// The stages' derivatives in their parameters, mapped to `theta` and added into
+    /// `out` ([`RobustOcp::parameter_derivatives_into`], which checked the lengths).
+    fn add_parameter_derivatives<D: Dims>(
+        &self,
+        dims: D,
+        x: &[f64],
+        lambda: &[f64],
+        second_order: bool,
+        out: ThetaDerivativesMut<'_>,
+    ) {
+        let l = &self.layout;
+        let p = l.theta.len();
+        let (nx, nd, nh, ns) = (dims.nx(), dims.nd(), l.nh, l.ns);
+        let po = param_offsets(nx, nd);
+        let np = po.len;
+        // `M` (from `po.m` on) has no second derivative with any parameter
+        let paired = po.m;
+        let n = l.horizon;
+        let mut grad: Stack<f64> = SmallVec::new();
+        let (mut hess, mut mixed, mut rows): (Big<f64>, Big<f64>, Big<f64>) =
+            (SmallVec::new(), SmallVec::new(), SmallVec::new());
+        let mut tmap: Stack<Option<usize>> = SmallVec::from_elem(None, np);
+        for k in 0..=n {
+            // theta index of each stage parameter (the stage functions' view).
+            self.stage_theta_index(k, &mut tmap);
+            let nz = self.block_len(k);
+            let nrows = nh + nx + ns;
+            // zeroed at their lengths (a memset once the length repeats)
+            let zero = |buf: &mut Big<f64>, len: usize| {
+                if buf.len() == len {
+                    buf.fill(0.0);
+                } else {
+                    buf.clear();
+                    buf.resize(len, 0.0);
+                }
+            };
+            grad.clear();
+            grad.resize(np, 0.0);
+            let lens = if second_order {
+                (np * np, nz * np, nrows * np)
+            } else {
+                (0, 0, 0)
+            };
+            zero(&mut hess, lens.0);
+            zero(&mut mixed, lens.1);
+            zero(&mut rows, lens.2);
+            self.stage_parameter_blocks(
+                dims,
+                k,
+                x,
+                lambda,
+                second_order,
+                &mut grad,
+                &mut hess,
+                &mut mixed,
+                &mut rows,
+            );
+            let r = &l.rows[k];
+            // slices, not the small vectors (whose every index checks where they live)
+            let (tmap, grad, hess, mixed, rows) =
+                (&tmap[..np], &grad[..np], &hess[..], &mixed[..], &rows[..]);
+            for a in 0..np {
+                let Some(ta) = tmap[a] else { continue };
+                out.gradient[ta] += grad[a];
+                if !second_order {
+                    continue;
+                }
+                if a < paired {
+                    let row = &mut out.hessian[ta * p..(ta + 1) * p];
+                    for (b, tb) in tmap[..paired].iter().enumerate() {
+                        if let Some(tb) = *tb {
+                            row[tb] += hess[a * np + b];
+                        }
+                    }
+                }
+                for (i, &var) in self.blocks[k].iter().enumerate() {
+                    let v = mixed[i * np + a];
+                    if v != 0.0 {
+                        out.mixed.push((var, ta, v));
+                    }
+                }
+                for j in 0..nh {
+                    let v = rows[j * np + a];
+                    if v != 0.0 {
+                        out.constraints.push((r.obstacles + j, ta, v));
+                    }
+                }
+                if k < n {
+                    for i in 0..nx {
+                        let v = rows[(nh + i) * np + a];
+                        if v != 0.0 {
+                            out.constraints.push((r.dynamics + i, ta, v));
+                        }
+                    }
+                    if l.robust() {
+                        for q in 0..ns {
+                            let v = rows[(nh + nx + q) * np + a];
+                            if v != 0.0 {
+                                out.constraints.push((r.covariance + q, ta, v));
+                            }
+                        }
+                    }
                 }
             }
         }
@@ -628,92 +753,67 @@ where
         }
         out.mixed.clear();
         out.constraints.clear();
-        let (nx, nd, nh, ns) = (l.nx, l.nd, l.nh, l.ns);
-        let po = param_offsets(nx, nd);
-        let np = po.len;
-        let n = l.horizon;
-        let mut grad: Stack<f64> = SmallVec::new();
-        let (mut hess, mut mixed, mut rows): (Big<f64>, Big<f64>, Big<f64>) =
-            (SmallVec::new(), SmallVec::new(), SmallVec::new());
-        for k in 0..=n {
-            // theta index of each stage parameter (the stage functions' view).
-            let mut tmap: Stack<Option<usize>> = SmallVec::from_elem(None, np);
-            c.stage_theta_index(k, &mut tmap);
-            let nz = c.block_len(k);
-            let nrows = nh + nx + ns;
-            // zeroed at their lengths (a memset once the length repeats)
-            let zero = |buf: &mut Big<f64>, len: usize| {
-                if buf.len() == len {
-                    buf.fill(0.0);
-                } else {
-                    buf.clear();
-                    buf.resize(len, 0.0);
-                }
-            };
-            grad.clear();
-            grad.resize(np, 0.0);
-            let lens = if second_order {
-                (np * np, nz * np, nrows * np)
-            } else {
-                (0, 0, 0)
-            };
-            zero(&mut hess, lens.0);
-            zero(&mut mixed, lens.1);
-            zero(&mut rows, lens.2);
-            c.stage_parameter_blocks(
-                k,
-                x,
-                lambda,
-                second_order,
-                &mut grad,
-                &mut hess,
-                &mut mixed,
-                &mut rows,
-            );
-            let r = &l.rows[k];
-            // slices, not the small vectors (whose every index checks where they live)
-            let (tmap, grad, hess, mixed, rows) =
-                (&tmap[..], &grad[..], &hess[..], &mixed[..], &rows[..]);
-            for a in 0..np {
-                let Some(ta) = tmap[a] else { continue };
-                out.gradient[ta] += grad[a];
-                if !second_order {
-                    continue;
-                }
-                for b in 0..np {
-                    if let Some(tb) = tmap[b] {
-                        out.hessian[ta * p + tb] += hess[a * np + b];
-                    }
-                }
-                for (i, &var) in c.blocks[k].iter().enumerate() {
-                    let v = mixed[i * np + a];
-                    if v != 0.0 {
-                        out.mixed.push((var, ta, v));
-                    }
-                }
-                for j in 0..nh {
-                    let v = rows[j * np + a];
-                    if v != 0.0 {
-                        out.constraints.push((r.obstacles + j, ta, v));
-                    }
-                }
-                if k < n {
-                    for i in 0..nx {
-                        let v = rows[(nh + i) * np + a];
-                        if v != 0.0 {
-                            out.constraints.push((r.dynamics + i, ta, v));
-                        }
-                    }
-                    if l.robust() {
-                        for q in 0..ns {
-                            let v = rows[(nh + nx + q) * np + a];
-                            if v != 0.0 {
-                                out.constraints.push((r.covariance + q, ta, v));
-                            }
-                        }
-                    }
+        with_dims!(l, d => c.add_parameter_derivatives(d, x, lambda, second_order, out));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::closed_form::tests::robot_ocp;
+    use super::*;
+
+    /// The robot's derivatives in `theta` by the constant-dimension path equal those of
+    /// the run-time path (any other model's), at a point with every kind of entry.
+    #[test]
+    fn constant_and_run_time_dimensions_agree() {
+        let ocp = robot_ocp();
+        let c = &ocp.core;
+        let l = &c.layout;
+        let p = l.theta.len();
+        let mut state = 7u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut x: Vec<f64> = (0..l.n).map(|_| 0.5 * next()).collect();
+        for k in 1..=l.horizon {
+            let v = &l.variables[k];
+            if v.has_sigma {
+                for (i, s) in [0.02, 0.001, 0.0, 0.03, 0.002, 0.01].iter().enumerate() {
+                    x[v.sigma + i] = *s;
                 }
             }
         }
+        let lambda: Vec<f64> = (0..l.m).map(|_| next()).collect();
+        let run = |fixed: bool| {
+            let (mut g, mut h) = (vec![0.0; p], vec![0.0; p * p]);
+            let (mut mx, mut gt) = (Vec::new(), Vec::new());
+            let out = ThetaDerivativesMut {
+                gradient: &mut g,
+                hessian: &mut h,
+                mixed: &mut mx,
+                constraints: &mut gt,
+            };
+            if fixed {
+                c.add_parameter_derivatives(FixedDims::<3, 2, 3>, &x, &lambda, true, out);
+            } else {
+                c.add_parameter_derivatives(RuntimeDims(3, 2, 3), &x, &lambda, true, out);
+            }
+            (g, h, mx, gt)
+        };
+        let (a, b) = (run(true), run(false));
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-14 * (1.0 + y.abs());
+        assert!(a.0.iter().zip(&b.0).all(|(x, y)| close(*x, *y)));
+        assert!(a.1.iter().zip(&b.1).all(|(x, y)| close(*x, *y)));
+        assert_eq!(a.2.len(), b.2.len());
+        assert_eq!(a.3.len(), b.3.len());
+        for (x, y) in a.2.iter().zip(&b.2).chain(a.3.iter().zip(&b.3)) {
+            assert_eq!((x.0, x.1), (y.0, y.1));
+            assert!(close(x.2, y.2));
+        }
+        // every kind of entry is there: gradient, Hessian, L_x,theta and g_theta
+        let nonzero = |v: &[f64]| v.iter().filter(|v| **v != 0.0).count();
+        assert!(nonzero(&a.0) > p / 2 && nonzero(&a.1) > 50);
+        assert!(a.2.len() > 100 && a.3.len() > 100);
     }
 }
