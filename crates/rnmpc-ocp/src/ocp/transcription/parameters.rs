@@ -24,7 +24,8 @@
 //! d2L/dsigma dz = m' sum_j mu_j r'(q_j) dq_j/dz,   dq_j/dS_pr = mult b_p b_r,
 //! ```
 //!
-//! with `dq_j/dy` by one `Dual64` pass of the tightening per direction of `y`.
+//! with `dq_j/dy` by one `Dual64` pass of the tightening per direction of `y` that the
+//! constraints' Jacobians depend on.
 //!
 //! **`d` and `Lambda`**, through `-f(y, d)` and `-c = -(A S A' + B Lambda B')`,
 //! `A = df/dx - df/du K`, `B = df/dd`. With subscripts for derivatives along `y` and `d`
@@ -241,14 +242,15 @@ where
                 }
             }
         }
-        // y entries: dq_j/dy_a by one Dual64 pass of the tightening per direction.
+        // y entries: dq_j/dy_a by one Dual64 pass of the tightening per direction along
+        // which the constraints' Jacobians (hence b_j and q_j) move.
         let zd: Small<Dual64> = z.iter().map(|&t| Dual64::from_re(t)).collect();
         let pd: Stack<Dual64> = p.iter().map(|&t| Dual64::from_re(t)).collect();
         let mut zd = zd;
         let mut hd: Small<Dual64> = SmallVec::from_elem(Dual64::from_re(0.0), nh);
         let mut bd: Stack<Dual64> = SmallVec::from_elem(Dual64::from_re(0.0), nh * nx);
         let mut qd: Small<Dual64> = SmallVec::from_elem(Dual64::from_re(0.0), nh);
-        for a in 0..ny {
+        for &a in &self.patterns[k].constraint_dirs {
             zd[a].eps = 1.0;
             {
                 let (mut ubd, mut sbd) = (Buf::new(), Buf::new());
