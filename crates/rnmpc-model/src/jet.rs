@@ -24,6 +24,12 @@
 //! [`crate::InequalityConstraints::jacobians_jet`], as [`crate::unicycle`] and
 //! [`crate::obstacles`] do. Callers fall back to `HyperDual64` passes for models that do
 //! not.
+//!
+//! A [`CrossJet<A, B>`] is a jet in `A + B` directions that keeps only the second
+//! derivatives with one of the last `B` directions in them (`A B + B (B + 1) / 2` of
+//! them, not the `A (A + 1) / 2` among the first `A`), by the same rules: the derivatives
+//! of the model's Jacobians in the state-input and disturbance directions that the
+//! sensitivities need ([`crate::Dynamics::jacobians_cross`]).
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -227,6 +233,195 @@ impl<const N: usize> Arithmetic for Jet<N> {
     }
 }
 
+/// A second-order jet in `A + B` directions `t = (s, r)` that keeps only the second
+/// derivatives with an `r` in them: the cross pairs `(s_i, r_j)` and the pairs
+/// `(r_i, r_j)`, `i <= j`, not `(s_i, s_j)`.
+///
+/// The sensitivities need exactly these of the model's Jacobians, `s` the state and
+/// input directions and `r` the disturbance: a [`Jet<N>`] over all `A + B` directions
+/// would also carry the `A (A + 1) / 2` pairs nobody reads. The rules are [`Jet`]'s,
+/// entry by entry, so that one evaluation gives **bit for bit** what the `A B + B (B +
+/// 1) / 2` `HyperDual64` passes (`eps1` along `s_i` or `r_i`, `eps2` along `r_j`) give,
+/// and their first derivatives what `Dual64` passes give.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossJet<const A: usize, const B: usize> {
+    /// The value.
+    pub re: f64,
+    /// The first derivatives along `s`.
+    pub gs: [f64; A],
+    /// The first derivatives along `r`.
+    pub gr: [f64; B],
+    /// `d2 / ds_i dr_j` at `[i][j]`.
+    pub hsr: [[f64; B]; A],
+    /// `d2 / dr_i dr_j` at `[i][j]`, `i <= j` (zero below the diagonal).
+    pub hrr: [[f64; B]; B],
+}
+
+impl<const A: usize, const B: usize> CrossJet<A, B> {
+    /// The constant `re`.
+    #[inline]
+    pub fn cst(re: f64) -> Self {
+        Self {
+            re,
+            gs: [0.0; A],
+            gr: [0.0; B],
+            hsr: [[0.0; B]; A],
+            hrr: [[0.0; B]; B],
+        }
+    }
+
+    /// The independent variable `s_i` shifted to `re`.
+    #[inline]
+    pub fn along_s(re: f64, i: usize) -> Self {
+        let mut j = Self::cst(re);
+        j.gs[i] = 1.0;
+        j
+    }
+
+    /// The independent variable `r_i` shifted to `re`.
+    #[inline]
+    pub fn along_r(re: f64, i: usize) -> Self {
+        let mut j = Self::cst(re);
+        j.gr[i] = 1.0;
+        j
+    }
+
+    /// Every part mapped by `op(self's part, other's part)` (`other` may be `self`).
+    #[inline]
+    fn zip(mut self, other: &Self, op: impl Fn(f64, f64) -> f64) -> Self {
+        self.re = op(self.re, other.re);
+        for i in 0..A {
+            self.gs[i] = op(self.gs[i], other.gs[i]);
+            for j in 0..B {
+                self.hsr[i][j] = op(self.hsr[i][j], other.hsr[i][j]);
+            }
+        }
+        for i in 0..B {
+            self.gr[i] = op(self.gr[i], other.gr[i]);
+            for j in i..B {
+                self.hrr[i][j] = op(self.hrr[i][j], other.hrr[i][j]);
+            }
+        }
+        self
+    }
+
+    /// `phi(self)` from `f0 = phi(v)`, `f1 = phi'(v)`, `f2 = phi''(v)` ([`Jet`]'s rule).
+    #[inline]
+    fn chain(&self, f0: f64, f1: f64, f2: f64) -> Self {
+        let mut out = Self::cst(f0);
+        for i in 0..A {
+            out.gs[i] = self.gs[i] * f1;
+            for j in 0..B {
+                out.hsr[i][j] = self.hsr[i][j] * f1 + self.gs[i] * self.gr[j] * f2;
+            }
+        }
+        for i in 0..B {
+            out.gr[i] = self.gr[i] * f1;
+            for j in i..B {
+                out.hrr[i][j] = self.hrr[i][j] * f1 + self.gr[i] * self.gr[j] * f2;
+            }
+        }
+        out
+    }
+}
+
+impl<const A: usize, const B: usize> Add for CrossJet<A, B> {
+    type Output = Self;
+    #[inline]
+    fn add(self, other: Self) -> Self {
+        self.zip(&other, |a, b| a + b)
+    }
+}
+
+impl<const A: usize, const B: usize> Sub for CrossJet<A, B> {
+    type Output = Self;
+    #[inline]
+    fn sub(self, other: Self) -> Self {
+        self.zip(&other, |a, b| a - b)
+    }
+}
+
+impl<const A: usize, const B: usize> Mul for CrossJet<A, B> {
+    type Output = Self;
+    /// [`Jet`]'s product rule (`HyperDual`'s order of operations).
+    #[inline]
+    fn mul(self, b: Self) -> Self {
+        let a = self;
+        let mut out = Self::cst(a.re * b.re);
+        for i in 0..A {
+            out.gs[i] = b.gs[i] * a.re + a.gs[i] * b.re;
+            for j in 0..B {
+                out.hsr[i][j] =
+                    b.hsr[i][j] * a.re + a.gs[i] * b.gr[j] + b.gs[i] * a.gr[j] + a.hsr[i][j] * b.re;
+            }
+        }
+        for i in 0..B {
+            out.gr[i] = b.gr[i] * a.re + a.gr[i] * b.re;
+            for j in i..B {
+                out.hrr[i][j] =
+                    b.hrr[i][j] * a.re + a.gr[i] * b.gr[j] + b.gr[i] * a.gr[j] + a.hrr[i][j] * b.re;
+            }
+        }
+        out
+    }
+}
+
+impl<const A: usize, const B: usize> Neg for CrossJet<A, B> {
+    type Output = Self;
+    #[inline]
+    fn neg(self) -> Self {
+        self * -1.0
+    }
+}
+
+impl<const A: usize, const B: usize> Add<f64> for CrossJet<A, B> {
+    type Output = Self;
+    #[inline]
+    fn add(mut self, c: f64) -> Self {
+        self.re += c;
+        self
+    }
+}
+
+impl<const A: usize, const B: usize> Sub<f64> for CrossJet<A, B> {
+    type Output = Self;
+    #[inline]
+    fn sub(mut self, c: f64) -> Self {
+        self.re -= c;
+        self
+    }
+}
+
+impl<const A: usize, const B: usize> Mul<f64> for CrossJet<A, B> {
+    type Output = Self;
+    #[inline]
+    fn mul(self, c: f64) -> Self {
+        self.zip(&self, |a, _| a * c)
+    }
+}
+
+impl<const A: usize, const B: usize> Div<f64> for CrossJet<A, B> {
+    type Output = Self;
+    /// Every part divided by `c` (as `num_dual` does, not times `1 / c`).
+    #[inline]
+    fn div(self, c: f64) -> Self {
+        self.zip(&self, |a, _| a / c)
+    }
+}
+
+impl<const A: usize, const B: usize> Arithmetic for CrossJet<A, B> {
+    #[inline]
+    fn constant(value: f64) -> Self {
+        Self::cst(value)
+    }
+    /// As [`Jet`]'s.
+    #[inline]
+    fn sine_cosine(self) -> (Self, Self) {
+        let (s, c) = self.re.sin_cos();
+        (self.chain(s, c, -s), self.chain(c, -s, -c))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -260,5 +455,40 @@ mod tests {
                 assert_eq!(j.h[k][i], if k == i { j.h[i][i] } else { 0.0 });
             }
         }
+    }
+
+    /// One cross-jet pass equals the `Dual64` passes (first derivatives) and the
+    /// `HyperDual64` passes of the pairs it keeps exactly; the others stay zero.
+    #[test]
+    fn cross_jet_equals_the_dual_and_hyperdual_passes_bitwise() {
+        let y = [0.4, -1.3, 0.9];
+        // s = (t_0), r = (t_1, t_2)
+        let jets: Vec<CrossJet<1, 2>> = vec![
+            CrossJet::along_s(y[0], 0),
+            CrossJet::along_r(y[1], 0),
+            CrossJet::along_r(y[2], 1),
+        ];
+        let j = f(&jets);
+        assert_eq!(j.re.to_bits(), f(&y).to_bits());
+        let g = [j.gs[0], j.gr[0], j.gr[1]];
+        for i in 0..3 {
+            let mut d: Vec<Dual64> = y.iter().map(|&v| Dual64::from_re(v)).collect();
+            d[i].eps = 1.0;
+            assert_eq!(g[i].to_bits(), f(&d).eps.to_bits(), "g_{i}");
+            for k in i.max(1)..3 {
+                let mut hd: Vec<HyperDual64> = y.iter().map(|&v| HyperDual64::from_re(v)).collect();
+                hd[i].eps1 = 1.0;
+                hd[k].eps2 = 1.0;
+                let r = f(&hd).eps1eps2;
+                let h = if i == 0 {
+                    j.hsr[0][k - 1]
+                } else {
+                    j.hrr[i - 1][k - 1]
+                };
+                assert_eq!(h.to_bits(), r.to_bits(), "H_{i}{k}");
+            }
+        }
+        assert_eq!(j.hrr[1][0], 0.0);
+        assert!(j.hsr[0].iter().chain(&j.hrr[0]).all(|h| *h != 0.0));
     }
 }

@@ -13,7 +13,7 @@
 //! caller-owned slices and must not allocate.
 
 use crate::Scalar;
-use crate::jet::Jet;
+use crate::jet::{CrossJet, Jet};
 
 /// Dimensions of a model: states, inputs and disturbances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -78,6 +78,25 @@ pub trait Dynamics {
         _jx: &mut [Jet<N>],
         _ju: &mut [Jet<N>],
         _jd: &mut [Jet<N>],
+    ) -> bool {
+        false
+    }
+
+    /// [`Dynamics::jacobians`] evaluated on [`CrossJet`]s (value, first derivatives and
+    /// the second ones of the pairs with an `r` direction in one pass), if the model
+    /// provides it: as [`Dynamics::jacobians_jet`], `false` by default (callers then make
+    /// `HyperDual64` passes), and a model with Jacobians over [`crate::jet::Arithmetic`]
+    /// overrides it with the same code.
+    #[allow(clippy::too_many_arguments)] // as `jacobians`
+    fn jacobians_cross<const A: usize, const B: usize>(
+        &self,
+        _x: &[CrossJet<A, B>],
+        _u: &[CrossJet<A, B>],
+        _d: &[CrossJet<A, B>],
+        _x_next: &mut [CrossJet<A, B>],
+        _jx: &mut [CrossJet<A, B>],
+        _ju: &mut [CrossJet<A, B>],
+        _jd: &mut [CrossJet<A, B>],
     ) -> bool {
         false
     }

@@ -29,9 +29,10 @@
 //! against RK4 and against AD in the tests); with `dC/dpsi = -S`, `dS/dpsi = C`,
 //! `dC/dw' = -Ts (2 sin t_1 + sin t_2)`, `dS/dw' = Ts (2 cos t_1 + cos t_2)` and the chain
 //! rule through `v'` and `w'`. The same code runs on [`Jet`]s
-//! ([`Dynamics::jacobians_jet`]): the Jacobians' first and second derivatives in one pass.
+//! ([`Dynamics::jacobians_jet`]) and [`CrossJet`]s ([`Dynamics::jacobians_cross`]): the
+//! Jacobians' first and second derivatives in one pass.
 
-use crate::jet::{Arithmetic, Jet};
+use crate::jet::{Arithmetic, CrossJet, Jet};
 use crate::{ContinuousDynamics, Dims, Dynamics, Scalar, rk4_step};
 
 /// Unicycle kinematics `xdot = (v cos psi, v sin psi, omega)` (no disturbance input).
@@ -108,6 +109,20 @@ impl Dynamics for DisturbedUnicycle {
         jx: &mut [Jet<N>],
         ju: &mut [Jet<N>],
         jd: &mut [Jet<N>],
+    ) -> bool {
+        self.jacobians_of(x, u, d, x_next, jx, ju, jd);
+        true
+    }
+
+    fn jacobians_cross<const A: usize, const B: usize>(
+        &self,
+        x: &[CrossJet<A, B>],
+        u: &[CrossJet<A, B>],
+        d: &[CrossJet<A, B>],
+        x_next: &mut [CrossJet<A, B>],
+        jx: &mut [CrossJet<A, B>],
+        ju: &mut [CrossJet<A, B>],
+        jd: &mut [CrossJet<A, B>],
     ) -> bool {
         self.jacobians_of(x, u, d, x_next, jx, ju, jd);
         true

@@ -1362,7 +1362,7 @@ pub(super) mod tests {
         robot_ocp_with(DisturbedUnicycle::new(0.2), robot_obstacles())
     }
 
-    fn robot_obstacles() -> EllipticObstacles {
+    pub(in crate::ocp::transcription) fn robot_obstacles() -> EllipticObstacles {
         EllipticObstacles {
             obstacles: vec![EllipticObstacle {
                 center: [1.0, 0.3],
@@ -1372,7 +1372,7 @@ pub(super) mod tests {
     }
 
     /// [`robot_ocp`] with other dynamics and constraints.
-    fn robot_ocp_with<F: Dynamics, H: InequalityConstraints>(
+    pub(in crate::ocp::transcription) fn robot_ocp_with<F: Dynamics, H: InequalityConstraints>(
         dynamics: F,
         constraints: H,
     ) -> RobustOcp<F, QuadraticTracking, QuadraticTerminal, H> {
@@ -1413,10 +1413,11 @@ pub(super) mod tests {
         ocp
     }
 
-    /// A model without jets (the defaults of `jacobians_jet`): the closed form falls
-    /// back to `Dual64` / `HyperDual64` passes.
+    /// A model without jets (the defaults of `jacobians_jet` and `jacobians_cross`): the
+    /// closed form and the derivatives in `theta` fall back to `Dual64` / `HyperDual64`
+    /// passes.
     #[derive(Debug, Clone)]
-    struct NoJets<M>(M);
+    pub(in crate::ocp::transcription) struct NoJets<M>(pub(in crate::ocp::transcription) M);
 
     impl<M: Dynamics> Dynamics for NoJets<M> {
         fn dims(&self) -> rnmpc_model::Dims {

@@ -29,8 +29,9 @@
 //!
 //! **`d` and `Lambda`**, through `-f(y, d)` and `-c = -(A S A' + B Lambda B')`,
 //! `A = df/dx - df/du K`, `B = df/dd`. With subscripts for derivatives along `y` and `d`
-//! (by `HyperDual64` passes of the model's Jacobians, one per pair `(a, e)`, `e` a
-//! direction of `d`, `a` one of `y` the Jacobians depend on or of `d`):
+//! (by one [`CrossJet`] pass of the model's Jacobians if it has them, else by
+//! `HyperDual64` passes, one per pair `(a, e)`, `e` a direction of `d`, `a` one of `y`
+//! the Jacobians depend on or of `d`; the same numbers):
 //!
 //! ```text
 //! dg/dd_e         = -(B_.e ; A_e S A' + A S A_e' + B_e Lambda B' + B Lambda B_e'),
@@ -47,6 +48,7 @@
 
 use num_dual::{Dual64, DualNum, HyperDual64};
 use rnmpc_model::covariance::{packed_index, packed_len, unpack_symmetric as unpack};
+use rnmpc_model::jet::CrossJet;
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
@@ -266,6 +268,57 @@ where
         }
     }
 
+    /// The model's outputs' first derivatives along the `A` y directions of stage `k`
+    /// and the `B` of `d`, and the second ones of the pairs (y, d) and (d, d), by one
+    /// [`CrossJet`] pass at `w0 = (y, d)`, written where the `HyperDual64` passes of
+    /// [`Core::model_parameter_blocks`] write them (the same numbers, bit for bit);
+    /// `false` (nothing written) if the model has no cross-jet Jacobians.
+    fn cross_jet_pass<const A: usize, const B: usize>(
+        &self,
+        k: usize,
+        w0: &[f64],
+        d1: &mut [f64],
+        d2: &mut [f64],
+    ) -> bool {
+        let l = &self.layout;
+        let (nx, nu) = (l.nx, l.nu);
+        let ny = nx + nu;
+        let len = nx * (1 + nx + nu + B);
+        let ydirs = &self.patterns[k].dynamics_dirs;
+        if ydirs.len() != A || l.nd != B {
+            return false;
+        }
+        let mut w: SmallVec<[CrossJet<A, B>; 16]> = w0.iter().map(|&t| CrossJet::cst(t)).collect();
+        for (ia, &a) in ydirs.iter().enumerate() {
+            w[a].gs[ia] = 1.0;
+        }
+        for e in 0..B {
+            w[ny + e].gr[e] = 1.0;
+        }
+        let mut out: SmallVec<[CrossJet<A, B>; 32]> = SmallVec::from_elem(CrossJet::cst(0.0), len);
+        let (xn, jx, ju, jd) = split_model_outputs(&mut out, nx, nu);
+        let (x, rest) = w.split_at(nx);
+        let (u, d) = rest.split_at(nu);
+        if !self.model.dynamics.jacobians_cross(x, u, d, xn, jx, ju, jd) {
+            return false;
+        }
+        for (o, v) in out.iter().enumerate() {
+            for ia in 0..A {
+                d1[ia * len + o] = v.gs[ia];
+                for e in 0..B {
+                    d2[(ia * B + e) * len + o] = v.hsr[ia][e];
+                }
+            }
+            for e in 0..B {
+                d1[(A + e) * len + o] = v.gr[e];
+                for f in e..B {
+                    d2[(A * B + packed_index(B, e, f)) * len + o] = v.hrr[e][f];
+                }
+            }
+        }
+        true
+    }
+
     /// The `d` and `Lambda` entries, `k < N` (module docs), added to the stage's
     /// accumulators `(grad, hess, mixed, rows)`.
     #[allow(clippy::too_many_arguments)] // the stage, its parameters and accumulators
@@ -331,7 +384,10 @@ where
                 }
             }
         };
-        if second {
+        // the robot's shape in one cross-jet pass, if the model has its Jacobians on jets
+        let crossed = second && sy == 3 && nd == 3 && self.cross_jet_pass::<3, 3>(k, &w0, d1, d2);
+        if crossed {
+        } else if second {
             let (d1y, d1d) = d1.split_at_mut(sy * len);
             let (d2y, d2d) = d2.split_at_mut(sy * nd * len);
             for (ia, &a) in ydirs.iter().enumerate() {
@@ -761,17 +817,21 @@ where
 
 #[cfg(test)]
 mod tests {
-    use super::super::closed_form::tests::robot_ocp;
+    use super::super::closed_form::tests::{NoJets, robot_obstacles, robot_ocp, robot_ocp_with};
     use super::*;
+    use rnmpc_model::unicycle::DisturbedUnicycle;
 
-    /// The robot's derivatives in `theta` by the constant-dimension path equal those of
-    /// the run-time path (any other model's), at a point with every kind of entry.
-    #[test]
-    fn constant_and_run_time_dimensions_agree() {
-        let ocp = robot_ocp();
-        let c = &ocp.core;
-        let l = &c.layout;
-        let p = l.theta.len();
+    /// `(gradient, Hessian, L_x,theta, g_theta)`.
+    type Derivatives = (
+        Vec<f64>,
+        Vec<f64>,
+        Vec<(usize, usize, f64)>,
+        Vec<(usize, usize, f64)>,
+    );
+
+    /// A point with every kind of entry: random `x` with a positive `Sigma`, random
+    /// multipliers.
+    fn point(l: &crate::ocp::layout::Layout) -> (Vec<f64>, Vec<f64>) {
         let mut state = 7u64;
         let mut next = || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
@@ -787,23 +847,52 @@ mod tests {
             }
         }
         let lambda: Vec<f64> = (0..l.m).map(|_| next()).collect();
-        let run = |fixed: bool| {
-            let (mut g, mut h) = (vec![0.0; p], vec![0.0; p * p]);
-            let (mut mx, mut gt) = (Vec::new(), Vec::new());
-            let out = ThetaDerivativesMut {
-                gradient: &mut g,
-                hessian: &mut h,
-                mixed: &mut mx,
-                constraints: &mut gt,
-            };
-            if fixed {
-                c.add_parameter_derivatives(FixedDims::<3, 2, 3>, &x, &lambda, true, out);
-            } else {
-                c.add_parameter_derivatives(RuntimeDims(3, 2, 3), &x, &lambda, true, out);
-            }
-            (g, h, mx, gt)
+        (x, lambda)
+    }
+
+    /// The stages' derivatives at [`point`], by constant or run-time dimensions.
+    fn derivatives<F, L, T, H>(c: &Core<F, L, T, H>, fixed: bool) -> Derivatives
+    where
+        F: Dynamics,
+        L: StageCost,
+        T: TerminalCost,
+        H: InequalityConstraints,
+    {
+        let l = &c.layout;
+        let p = l.theta.len();
+        let (x, lambda) = point(l);
+        let (mut g, mut h) = (vec![0.0; p], vec![0.0; p * p]);
+        let (mut mx, mut gt) = (Vec::new(), Vec::new());
+        let out = ThetaDerivativesMut {
+            gradient: &mut g,
+            hessian: &mut h,
+            mixed: &mut mx,
+            constraints: &mut gt,
         };
-        let (a, b) = (run(true), run(false));
+        if fixed {
+            c.add_parameter_derivatives(FixedDims::<3, 2, 3>, &x, &lambda, true, out);
+        } else {
+            c.add_parameter_derivatives(RuntimeDims(3, 2, 3), &x, &lambda, true, out);
+        }
+        (g, h, mx, gt)
+    }
+
+    fn bits(d: &Derivatives) -> Vec<u64> {
+        let triplets = d.2.iter().chain(&d.3);
+        d.0.iter()
+            .chain(&d.1)
+            .map(|v| v.to_bits())
+            .chain(triplets.flat_map(|t| [t.0 as u64, t.1 as u64, t.2.to_bits()]))
+            .collect()
+    }
+
+    /// The robot's derivatives in `theta` by the constant-dimension path equal those of
+    /// the run-time path (any other model's), at a point with every kind of entry.
+    #[test]
+    fn constant_and_run_time_dimensions_agree() {
+        let ocp = robot_ocp();
+        let p = ocp.core.layout.theta.len();
+        let (a, b) = (derivatives(&ocp.core, true), derivatives(&ocp.core, false));
         let close = |x: f64, y: f64| (x - y).abs() <= 1e-14 * (1.0 + y.abs());
         assert!(a.0.iter().zip(&b.0).all(|(x, y)| close(*x, *y)));
         assert!(a.1.iter().zip(&b.1).all(|(x, y)| close(*x, *y)));
@@ -817,5 +906,27 @@ mod tests {
         let nonzero = |v: &[f64]| v.iter().filter(|v| **v != 0.0).count();
         assert!(nonzero(&a.0) > p / 2 && nonzero(&a.1) > 50);
         assert!(a.2.len() > 100 && a.3.len() > 100);
+    }
+
+    /// The model's cross-jet pass gives the numbers of the `HyperDual64` passes that a
+    /// model without jets takes, bit for bit, on both paths.
+    #[test]
+    fn the_cross_jet_pass_equals_the_hyperdual_passes() {
+        let jets = robot_ocp();
+        let plain = robot_ocp_with(
+            NoJets(DisturbedUnicycle::new(0.2)),
+            NoJets(robot_obstacles()),
+        );
+        // the robot's stages take the cross-jet pass (three y directions, three of d)
+        let c = &jets.core;
+        assert!((0..c.layout.horizon).all(|k| c.patterns[k].dynamics_dirs.len() == 3));
+        assert_eq!(c.layout.nd, 3);
+        for fixed in [true, false] {
+            let (a, b) = (
+                derivatives(&jets.core, fixed),
+                derivatives(&plain.core, fixed),
+            );
+            assert_eq!(bits(&a), bits(&b), "fixed dimensions: {fixed}");
+        }
     }
 }
