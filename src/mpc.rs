@@ -10,7 +10,8 @@ use rnmpc_model::obstacles::EllipticObstacles;
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
 use rnmpc_ocp::nlp::{
-    MuStrategy, Settings, Solution, Solver, SolverError, SolverMemory, Status, WarmStart,
+    MuStrategy, PivotPairs, Settings, Solution, Solver, SolverError, SolverMemory, Status,
+    WarmStart,
 };
 use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpError, OcpModel, RobustOcp, Scheme};
 use rnmpc_sens::{SensitivityOptions, SensitivityResult, SensitivityWorkspace};
@@ -75,13 +76,18 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
 }
 
 /// Solver settings of a cold MPC solve: IPOPT's defaults with the adaptive barrier
-/// update and `tol = 1e-8`. (`BoundMultInitMethod::MuBased` solves more cold starts,
-/// 38 of 40 along the lap against 34, `docs/solver.md`, but made 16 of 328 solves of a
+/// update and `tol = 1e-8`, and every unbounded variable pivoted with its defining row
+/// ([`PivotPairs::Unbounded`]): 96 of 96 robust cold starts 0.05 to 0.5 m off the
+/// reference solve with it, 73 without (`docs/ocp.md`, "Cold starts off the
+/// reference"). Warm solves keep [`PivotPairs::ZeroDiagonal`] ([`warm_settings`]), whose
+/// factor is smaller. (`BoundMultInitMethod::MuBased` solves more cold starts, 38 of 40
+/// along the lap against 34, `docs/solver.md`, but made 16 of 328 solves of a
 /// warm-started closed-loop lap fail, against none: not the default.)
 pub fn closed_loop_settings() -> Settings {
     Settings {
         tol: 1e-8,
         mu_strategy: MuStrategy::Adaptive,
+        pivot_pairs: PivotPairs::Unbounded,
         ..Settings::default()
     }
 }
@@ -93,10 +99,14 @@ pub fn closed_loop_settings() -> Settings {
 /// solution's multipliers of inactive bounds are of the order of the previous barrier
 /// over the slack, and lifting them to `1e-6` (the primal push) restarts the barrier
 /// well above where the previous solve ended, costing a Newton iteration
-/// (`docs/performance.md`, fifth session).
+/// (`docs/performance.md`, fifth session). The factorisation pairs only the
+/// structurally zero diagonals ([`PivotPairs::ZeroDiagonal`]): near the previous
+/// solution it is as robust as [`PivotPairs::Unbounded`] (the closed-loop lap has no
+/// failure with either) and about 8 % cheaper per solve.
 pub fn warm_settings(cold: &Settings) -> Settings {
     Settings {
         warm_start_init_point: true,
+        pivot_pairs: PivotPairs::ZeroDiagonal,
         mu_init: 1e-4,
         warm_start_bound_push: 1e-6,
         warm_start_bound_frac: 1e-6,
@@ -365,15 +375,39 @@ impl MpcController {
     }
 
     /// A one-off solve of `V(s)` (or `Q(s, a)` with `action`) at reference index `k0`,
-    /// with the fallback ladder a failed cold start needs: (1) a cold start; (2) if that
-    /// fails, warm-started solves along the reference from `k0 - 10` to `k0 - 1` (the
-    /// way a closed loop reaches `k0`), then a warm solve at `(s, k0)`. `Q` is warm-started
-    /// from the `V` solution at the same `(s, k0)`.
+    /// with the fallback ladder a failed cold start needs: (1) a cold start; (2) for the
+    /// robust scheme, a continuation in the root's `eps` (solves at `1e4 eps` and
+    /// `1e2 eps`, each warm-starting the next); (3) warm-started solves along the
+    /// reference from `k0 - 10` to `k0 - 1` (the way a closed loop reaches `k0`), then a
+    /// warm solve at `(s, k0)`. `Q` is warm-started from the `V` solution at the same
+    /// `(s, k0)`. Every solve of the ladder, warm ones included, pivots all unbounded
+    /// variables with their rows ([`PivotPairs::Unbounded`]; the warm solves of a
+    /// closed loop pair only the zero diagonals). On the robot, 96 of 96 one-off solves
+    /// 0.05 to 0.5 m off the reference succeed (`docs/ocp.md`).
     ///
     /// # Errors
     /// [`MpcError`] for bad data. A solve that fails on every rung is returned with its
     /// status.
     pub fn evaluate_one_off(
+        &mut self,
+        state: &[f64; 3],
+        k0: usize,
+        action: Option<&[f64; 2]>,
+        sensitivities: Option<SensitivityOptions>,
+    ) -> Result<Evaluation, MpcError> {
+        let pairs = [&mut self.policy, &mut self.action_value]
+            .map(|w| std::mem::replace(&mut w.warm_settings.pivot_pairs, PivotPairs::Unbounded));
+        let result = self.one_off_ladder(state, k0, action, sensitivities);
+        for (w, p) in [&mut self.policy, &mut self.action_value]
+            .into_iter()
+            .zip(pairs)
+        {
+            w.warm_settings.pivot_pairs = p;
+        }
+        result
+    }
+
+    fn one_off_ladder(
         &mut self,
         state: &[f64; 3],
         k0: usize,
@@ -386,6 +420,14 @@ impl MpcController {
             None
         };
         let mut v = self.evaluate_v(state, k0, Start::Cold, v_sens)?;
+        if !v.status.is_success() && self.policy.ocp.layout().robust() {
+            // The problem is set (evaluate_v did it): the continuation in eps.
+            if let Some(mut e) = solve_eps_continuation(&mut self.policy, k0, v_sens)? {
+                e.iterations += v.iterations;
+                e.solve_time += v.solve_time;
+                v = e;
+            }
+        }
         if !v.status.is_success() {
             let mut attempts = (v.iterations, v.solve_time);
             for k in k0.saturating_sub(10)..k0 {
@@ -510,6 +552,59 @@ enum Mode {
     Cold,
     Warm,
     WarmPrimal,
+}
+
+/// The `eps` factors of the continuation rung of [`MpcController::evaluate_one_off`]:
+/// the NLP is solved with `1e4 eps`, then with `1e2 eps`, each solve warm-started
+/// (primal and dual) from the last, before the NLP itself.
+const EPS_CONTINUATION: [f64; 2] = [1e4, 1e2];
+
+/// Tolerance of the continuation's intermediate solves (only their final point matters).
+const EPS_CONTINUATION_TOL: f64 = 1e-6;
+
+/// The continuation in `eps` of the guarded root (`docs/ocp.md`, "Cold starts off the
+/// reference"): cold at `1e4 eps`, warm at `1e2 eps`, then a warm solve of the NLP itself
+/// through [`solve_workspace`]. `None` when an intermediate solve fails (nothing is
+/// counted then); the OCP's `eps` is restored in every case.
+fn solve_eps_continuation(
+    w: &mut Workspace,
+    k0: usize,
+    sensitivities: Option<SensitivityOptions>,
+) -> Result<Option<Evaluation>, MpcError> {
+    fn steps(w: &mut Workspace, eps: f64) -> Result<Option<(usize, f64)>, MpcError> {
+        let (mut iterations, mut time) = (0, 0.0);
+        for (i, factor) in EPS_CONTINUATION.into_iter().enumerate() {
+            w.ocp.set_sqrt_eps(eps * factor)?;
+            let base = if i == 0 {
+                &w.cold_settings
+            } else {
+                &w.warm_settings
+            };
+            w.solver.set_settings(Settings {
+                tol: base.tol.max(EPS_CONTINUATION_TOL),
+                final_kkt: false,
+                ..base.clone()
+            })?;
+            let sol = w.solver.solve(&mut w.ocp, (i > 0).then_some(&w.warm))?;
+            iterations += sol.statistics.iterations;
+            time += sol.statistics.time_total;
+            if !sol.status.is_success() {
+                return Ok(None);
+            }
+            w.warm.copy_from_solution(sol);
+        }
+        Ok(Some((iterations, time)))
+    }
+    let eps = w.ocp.config().sqrt_eps;
+    let outcome = steps(w, eps);
+    w.ocp.set_sqrt_eps(eps)?;
+    let Some((iterations, time)) = outcome? else {
+        return Ok(None);
+    };
+    let mut e = solve_workspace(w, k0, Mode::Warm, sensitivities)?;
+    e.iterations += iterations;
+    e.solve_time += time;
+    Ok(Some(e))
 }
 
 fn solve_workspace(

@@ -3,7 +3,7 @@
 //! `m(sigma) sqrt(eps)` of the guarded root.
 
 use rl_rnmpc::mpc::{build_ocp, closed_loop_settings};
-use rnmpc_ocp::nlp::{Nlp, Settings, Solver, WarmStart};
+use rnmpc_ocp::nlp::{Nlp, PivotPairs, Settings, Solver, WarmStart};
 use rnmpc_ocp::ocp::Scheme;
 use wmr_sim::Scenario;
 
@@ -149,7 +149,7 @@ fn robust_at_zero_lambda_is_nominal_up_to_the_smoothing_constant() {
             // the largest. The inertia of an exact (delta_w = 0) factorisation means
             // nothing there; the structural regularisation (delta_w > 0 on every
             // iteration, the solver's behaviour without pivot pairs) solves it.
-            pivot_pairs: false,
+            pivot_pairs: PivotPairs::Off,
             ..settings.clone()
         };
         let mut rs = Solver::new(&robust, rset).unwrap();

@@ -2,7 +2,7 @@
 //! (both barrier strategies) and on the outcome problems (infeasible, unbounded,
 //! degenerate, NaN callbacks, fixed variables, range constraints).
 
-use rnmpc_ocp::nlp::{AdaptiveMuOracle, MuStrategy, Settings, Solver, Status};
+use rnmpc_ocp::nlp::{AdaptiveMuOracle, MuStrategy, PivotPairs, Settings, Solver, Status};
 use rnmpc_ocp::test_problems::hock_schittkowski;
 use rnmpc_ocp::test_problems::outcome::{Expected, outcome_problems};
 
@@ -63,12 +63,17 @@ fn rel_err(f: f64, f_opt: f64) -> f64 {
 }
 
 fn run_collection(strategy: MuStrategy) -> (usize, usize, Vec<String>) {
+    run_collection_with(strategy, PivotPairs::default())
+}
+
+fn run_collection_with(strategy: MuStrategy, pairs: PivotPairs) -> (usize, usize, Vec<String>) {
     let mut failures = Vec::new();
     let mut total_iter = 0;
     let mut count = 0;
     for mut p in hock_schittkowski() {
         let settings = Settings {
             mu_strategy: strategy,
+            pivot_pairs: pairs,
             ..Settings::default()
         };
         let mut solver = Solver::new(&*p.problem, settings).expect("valid problem");
@@ -104,6 +109,26 @@ fn hock_schittkowski_monotone() {
     let (count, iters, failures) = run_collection(MuStrategy::Monotone);
     eprintln!("monotone: {count} problems, {iters} iterations in total");
     assert!(failures.is_empty(), "failures:\n{}", failures.join("\n"));
+}
+
+/// Every unbounded variable paired with an equality row (the MPC's cold starts): the
+/// published optima but for one problem. HS027 (all three variables free, one equality
+/// through `x1` and `x3`) ends at `MaxIterations` with monotone mu (adaptive mu solves
+/// it; the cause was not looked into, `docs/solver.md`): one reason why `ZeroDiagonal`
+/// stays the solver's default.
+#[test]
+fn hock_schittkowski_unbounded_pivot_pairs() {
+    let mut all = Vec::new();
+    for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
+        let (count, iters, failures) = run_collection_with(strategy, PivotPairs::Unbounded);
+        eprintln!("{strategy:?}, unbounded pairs: {count} problems, {iters} iterations");
+        all.extend(failures);
+    }
+    let unexpected: Vec<&String> = all
+        .iter()
+        .filter(|l| !l.trim_start().starts_with("HS027 Monotone"))
+        .collect();
+    assert!(unexpected.is_empty(), "failures:\n{all:#?}");
 }
 
 #[test]

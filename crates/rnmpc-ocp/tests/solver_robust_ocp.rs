@@ -7,7 +7,7 @@
 use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
-use rnmpc_ocp::nlp::{BoundMultInitMethod, MuStrategy, Settings, Solver, Status};
+use rnmpc_ocp::nlp::{BoundMultInitMethod, MuStrategy, PivotPairs, Settings, Solver, Status};
 use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpModel, RobustOcp, Scheme};
 
 type RobotOcp =
@@ -137,10 +137,23 @@ fn settings(strategy: MuStrategy) -> Settings {
 
 /// Cold-solves every 8th window of the lap; returns the windows that failed.
 fn sweep(scheme: Scheme, strategy: MuStrategy) -> (Vec<(usize, Status)>, usize) {
+    sweep_with(scheme, strategy, PivotPairs::default())
+}
+
+/// [`sweep`] with the given pivot pairs.
+fn sweep_with(
+    scheme: Scheme,
+    strategy: MuStrategy,
+    pairs: PivotPairs,
+) -> (Vec<(usize, Status)>, usize) {
     let print = std::env::var("ROBUST_SWEEP").is_ok();
     let mut ocp = robot_ocp(scheme);
     set_window(&mut ocp, 0);
-    let mut solver = Solver::new(&ocp, settings(strategy)).unwrap();
+    let s = Settings {
+        pivot_pairs: pairs,
+        ..settings(strategy)
+    };
+    let mut solver = Solver::new(&ocp, s).unwrap();
     let mut failures = Vec::new();
     let mut iterations = 0;
     for k0 in (0..320).step_by(8) {
@@ -227,6 +240,14 @@ fn robust_cold_starts_adaptive() {
     eprintln!("adaptive: failures {failures:?}, {iterations} iterations");
     // Measured: 34 of 40 solve; fails at k0 = 24, 32, 40, 64, 72, 232 (docs/solver.md).
     assert!(40 - failures.len() >= 34, "{failures:?}");
+}
+
+#[test]
+fn robust_cold_starts_adaptive_all_unbounded_pairs() {
+    let (failures, iterations) =
+        sweep_with(Scheme::Robust, MuStrategy::Adaptive, PivotPairs::Unbounded);
+    eprintln!("adaptive, unbounded pairs: failures {failures:?}, {iterations} iterations");
+    assert!(failures.is_empty(), "{failures:?}");
 }
 
 /// `ROBUST_DIAG=<k0>,<max_iter>`: the largest dual-residual components and the obstacle

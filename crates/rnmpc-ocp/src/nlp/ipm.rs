@@ -40,7 +40,7 @@ use std::time::Instant;
 use super::final_system::FinalSystem;
 use super::kkt::{FactorOutcome, KktMatrix, NONE, inf_norm};
 use super::problem::{INFINITE_BOUND, Nlp};
-use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, Settings};
+use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings};
 use super::types::{IterationInfo, IterationObserver, SolverError, Statistics, Status};
 
 const KAPPA_D: f64 = 1e-5;
@@ -322,7 +322,8 @@ fn push_inside(v: f64, l: f64, u: f64, hl: bool, hu: bool, push: f64, frac: f64)
 /// of the variables. A pivot-free `L D L^T` meets an exact zero pivot on such a
 /// variable in any order; the pair is pivoted together instead (a 1x1 or 2x2 pivot
 /// chosen per factorisation, see `kkt.rs`), which is what lets `delta_w = 0` be tried
-/// and accepted.
+/// and accepted. With `zero_diagonal_only = false` every free variable without bounds
+/// is a candidate ([`PivotPairs::Unbounded`]).
 fn structural_pairs(
     nf: usize,
     ma: usize,
@@ -330,6 +331,7 @@ fn structural_pairs(
     jac: &[(usize, usize)],
     unbounded: impl Fn(usize) -> bool,
     is_eq_row: impl Fn(usize) -> bool,
+    zero_diagonal_only: bool,
 ) -> Vec<(usize, usize)> {
     let mut has_diag = vec![false; nf];
     for &(r, c) in hess {
@@ -337,7 +339,9 @@ fn structural_pairs(
             has_diag[r] = true;
         }
     }
-    let candidate: Vec<bool> = (0..nf).map(|j| !has_diag[j] && unbounded(j)).collect();
+    let candidate: Vec<bool> = (0..nf)
+        .map(|j| !(zero_diagonal_only && has_diag[j]) && unbounded(j))
+        .collect();
     let mut rows_of: Vec<Vec<usize>> = vec![Vec::new(); nf];
     for &(r, c) in jac {
         if r != NONE && c != NONE && candidate[c] && is_eq_row(r - nf) {
@@ -389,7 +393,7 @@ impl Ipm {
         g_l: &[f64],
         g_u: &[f64],
         max_iter: usize,
-        pivot_pairs: bool,
+        pivot_pairs: PivotPairs,
     ) -> Result<Self, SolverError> {
         let mut col_free = vec![NONE; n];
         let mut xf = Vec::new();
@@ -435,10 +439,14 @@ impl Ipm {
             let j = xf[jf];
             !finite_bound(x_l[j]) && !finite_bound(x_u[j])
         };
-        let pivot_pairs = if pivot_pairs {
-            structural_pairs(nf, ma, &hess, &jac, unbounded, is_eq_row)
-        } else {
-            Vec::new()
+        let pivot_pairs = match pivot_pairs {
+            PivotPairs::Off => Vec::new(),
+            PivotPairs::ZeroDiagonal => {
+                structural_pairs(nf, ma, &hess, &jac, unbounded, is_eq_row, true)
+            }
+            PivotPairs::Unbounded => {
+                structural_pairs(nf, ma, &hess, &jac, unbounded, is_eq_row, false)
+            }
         };
         let kkt_pairs: Vec<(usize, usize)> =
             pivot_pairs.iter().map(|&(j, k)| (j, nf + k)).collect();

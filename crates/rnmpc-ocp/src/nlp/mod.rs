@@ -31,7 +31,7 @@ mod solver;
 mod types;
 
 pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp};
-pub use settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, Settings};
+pub use settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings};
 pub use solver::{HessianDegeneracy, KktMatrixRef, Solver, SolverMemory};
 pub use types::{
     IterationInfo, IterationObserver, Solution, SolverError, Statistics, Status, WarmStart,

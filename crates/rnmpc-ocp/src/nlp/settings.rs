@@ -64,6 +64,30 @@ pub enum BoundMultInitMethod {
     MuBased,
 }
 
+/// Which free variables the Newton matrix's factorisation pivots together with an
+/// equality row ([`Settings::pivot_pairs`], `docs/solver.md`, "Pivot pairs").
+///
+/// Each paired variable without bounds sits next to the lowest-numbered equality row
+/// through it that is not yet taken, and the pair's Schur block is pivoted as two 1x1
+/// pivots or one 2x2 block (Bunch and Kaufman's test). On the robot's robust NMPC
+/// `Unbounded` solved 96 of 96 cold starts off the reference where `ZeroDiagonal`
+/// solved 73 (a robot that stops has `Sigma_1 = 0`, where the tightened rows' Hessian in
+/// `Sigma` is about `-1e11` times their multipliers, and a 1x1 pivot on it spoils the
+/// factorisation); its factor has more fill (8 % more instructions per warm lap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PivotPairs {
+    /// No pairs: a pivot-free `L D L^T`. A structurally zero diagonal then forces
+    /// `delta_w > 0` in every iteration (IPOPT's `hess_degenerate` path), which can be
+    /// the more robust one on extremely ill-conditioned matrices.
+    Off,
+    /// Pair the variables whose diagonal is structurally zero (no bounds, no Hessian
+    /// diagonal entry): the exact zero pivots of a pivot-free factorisation.
+    #[default]
+    ZeroDiagonal,
+    /// Pair every variable without bounds that has an equality row through it.
+    Unbounded,
+}
+
 /// Options of the interior-point solver. IPOPT's option names and defaults where IPOPT
 /// has the option.
 #[derive(Debug, Clone, PartialEq)]
@@ -151,15 +175,14 @@ pub struct Settings {
     /// Maximal number of iterative refinement steps per linear solve (IPOPT
     /// `max_refinement_steps`, 10).
     pub max_refinement_steps: usize,
-    /// Factorise each variable whose KKT diagonal is structurally zero (no bounds, no
-    /// Hessian diagonal entry) together with an equality row through it, as one
-    /// Bunch-Kaufman 1x1-or-2x2 pivot (no IPOPT option; default `true`). A pivot-free
-    /// `L D L^T` meets an exact zero pivot on such a variable in any ordering, which
-    /// otherwise forces `delta_w > 0` in every iteration (IPOPT's `hess_degenerate`
-    /// path) and perturbs every Newton step. `false` restores that path, which can be
-    /// the more robust one on extremely ill-conditioned matrices (see
-    /// `docs/solver.md`). Changing it rebuilds the workspace's symbolic analysis.
-    pub pivot_pairs: bool,
+    /// Which variables are factorised together with an equality row, as one
+    /// Bunch-Kaufman 1x1-or-2x2 pivot (no IPOPT option; default
+    /// [`PivotPairs::ZeroDiagonal`]). A pivot-free `L D L^T` meets an exact zero pivot
+    /// on a variable with a structurally zero diagonal in any ordering, which otherwise
+    /// forces `delta_w > 0` in every iteration and perturbs every Newton step
+    /// (`docs/solver.md`). Changing it rebuilds the workspace's symbolic analysis (the
+    /// solver's memory is kept).
+    pub pivot_pairs: PivotPairs,
     /// Evaluate the Lagrangian Hessian at the final iterate so that the final KKT system
     /// ([`super::Solver::solve_kkt`] and the other final-system calls, used by
     /// sensitivities) is available after the solve (no IPOPT option; default `true`).
@@ -221,7 +244,7 @@ impl Default for Settings {
             kappa_sigma: 1e10,
             max_soc: 4,
             max_refinement_steps: 10,
-            pivot_pairs: true,
+            pivot_pairs: PivotPairs::ZeroDiagonal,
             final_kkt: true,
             resto_penalty_parameter: 1000.0,
             required_infeasibility_reduction: 0.9,

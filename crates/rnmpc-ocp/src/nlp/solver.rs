@@ -39,7 +39,7 @@ use super::ipm::{Ipm, Output, RestoCheck, RunCtx, RunEnd};
 use super::kkt::{NONE, inf_norm};
 use super::problem::Nlp;
 use super::resto::{RestoData, RestoNlp};
-use super::settings::{MuStrategy, Settings};
+use super::settings::{MuStrategy, PivotPairs, Settings};
 use super::types::{IterationObserver, Solution, SolverError, Statistics, Status, WarmStart};
 
 /// The exact final KKT matrix, lower triangle in compressed sparse columns.
@@ -250,7 +250,7 @@ impl Solver {
             &resto.g_l,
             &resto.g_u,
             settings.max_iter,
-            false,
+            PivotPairs::Off,
         )?;
         let final_system = outer.final_system();
         Ok(Self {
@@ -298,7 +298,11 @@ impl Solver {
         self.resto_settings = resto_settings_from(&settings);
         self.settings = settings;
         if rebuild {
+            // The degeneracy verdicts and the equilibration carry over, so that a
+            // workspace's solves do not depend on how often the pairing was switched.
+            let memory = self.memory();
             self.rebuild()?;
+            self.restore_memory(&memory)?;
         }
         Ok(())
     }
@@ -356,7 +360,7 @@ impl Solver {
             &resto.g_l,
             &resto.g_u,
             s.max_iter,
-            false,
+            PivotPairs::Off,
         )?;
         self.resto = resto;
         self.final_system = self.outer.final_system();

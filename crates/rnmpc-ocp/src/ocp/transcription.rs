@@ -1215,6 +1215,24 @@ where
         Ok(())
     }
 
+    /// Sets `eps` of the guarded root `sqrt(q + eps)` (the NLP's structure does not
+    /// change, so a solver workspace stays valid). A continuation in `eps` solves the
+    /// NLP with a larger `eps` first and warm-starts the next from it (the last rung of
+    /// the robot's one-off solves, `docs/ocp.md`).
+    ///
+    /// # Errors
+    /// [`OcpError::InvalidOption`] for an `eps` that is not positive and finite.
+    pub fn set_sqrt_eps(&mut self, eps: f64) -> Result<(), OcpError> {
+        if !(eps.is_finite() && eps > 0.0) {
+            return Err(OcpError::InvalidOption {
+                field: "sqrt_eps",
+                reason: format!("must be positive, got {eps}"),
+            });
+        }
+        self.core.config.sqrt_eps = eps;
+        Ok(())
+    }
+
     /// A primal point built from a state and input trajectory (`N + 1` states, `N` inputs,
     /// row by row): `x_0 = s`, the given `x_k` and `u_k` (inputs clipped to the bounds,
     /// `u_0 = a` for `Q`), `Sigma_k` propagated along them, and slacks
