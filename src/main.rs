@@ -8,6 +8,7 @@
 //! * `solve`: one `V(s)` or `Q(s, a)` of the robust or nominal NMPC with its gradient in
 //!   `theta` and optionally a Hessian, as JSON.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -381,7 +382,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli.command) {
         Ok((out, converged)) => {
-            print!("{out}");
+            // A closed pipe (`| head`) is the reader's choice, not an error to panic on.
+            let mut stdout = std::io::stdout().lock();
+            match stdout
+                .write_all(out.as_bytes())
+                .and_then(|()| stdout.flush())
+            {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                    eprintln!("error: writing the output: {e}");
+                    return ExitCode::FAILURE;
+                }
+                _ => {}
+            }
             if converged {
                 ExitCode::SUCCESS
             } else {
