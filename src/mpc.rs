@@ -254,7 +254,9 @@ impl MpcController {
     pub fn new(scenario: &Scenario, scheme: Scheme, settings: &Settings) -> Result<Self, MpcError> {
         let n = scenario.horizon;
         let policy_ocp = build_ocp(scenario, scheme)?;
-        let mut q_ocp = build_ocp(scenario, scheme)?;
+        // A copy, not a second build: the construction's sparsity probe is most of a
+        // controller's set-up (about 40 ms), and it would find the same patterns.
+        let mut q_ocp = policy_ocp.clone();
         // Fix u_0 (at a feasible placeholder) so that the Q workspace has its pattern.
         let lo = scenario.input_bounds.lower;
         q_ocp.set_action(Some(&lo))?;
