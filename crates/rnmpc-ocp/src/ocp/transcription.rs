@@ -90,7 +90,7 @@ struct Core<F, L, T, H> {
 
 /// The structural non-zeros of one stage's derivatives, in block coordinates
 /// (positions within `z_k`), found by probing (see `RobustOcp::probe_sparsity`).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 struct StagePattern {
     /// For each nonlinear row of the stage, the block positions it depends on.
     row_cols: Vec<Vec<usize>>,
@@ -838,7 +838,7 @@ where
             hess_rows: Vec::new(),
             hess_cols: Vec::new(),
         };
-        ocp.probe_sparsity();
+        ocp.probe_sparsity(true);
         ocp.build_structures();
         Ok(ocp)
     }
@@ -848,7 +848,13 @@ where
     /// multipliers and parameters: an entry that is exactly zero at all three is
     /// structurally zero (an accidental exact zero at three random points has probability
     /// zero). The patterns cut the KKT matrix and the number of Hessian passes.
-    fn probe_sparsity(&mut self) {
+    ///
+    /// With `reuse_interior`, stages `2..N-1` take stage 1's patterns: the model's
+    /// functions do not depend on the stage index, only their data do (the reference,
+    /// `K_k`, `gamma^k`, `dbar_k`, `sigma_k`), and the probe draws those at random, so
+    /// the interior stages have one structure (a unit test compares both ways). It
+    /// saves about four fifths of the probe, most of an OCP's construction.
+    fn probe_sparsity(&mut self, reuse_interior: bool) {
         let mut rng = SplitMix(0x5eed_0123_4567_89ab);
         let c = &mut self.core;
         let saved = (
@@ -875,12 +881,17 @@ where
             c.theta[tl.sigma(k)] = 1.5 + 0.5 * rng.next();
         }
         let c = &self.core;
-        let mut patterns = Vec::with_capacity(c.layout.horizon + 1);
+        let mut patterns: Vec<StagePattern> = Vec::with_capacity(c.layout.horizon + 1);
         let mut dir_rng = SplitMix(0x0d15_ea5e_0bad_f00d);
         let l = &c.layout;
         let mut work = Work::new(l.nx, l.nu, l.nd, l.nh, l.horizon + 1);
         let mut p = Buf::new();
         for k in 0..=c.layout.horizon {
+            if reuse_interior && k >= 2 && k < c.layout.horizon {
+                let interior = patterns[1].clone();
+                patterns.push(interior);
+                continue;
+            }
             let nz = c.block_len(k);
             let m = c.rows_len(k);
             let nh = c.layout.nh;

@@ -1278,6 +1278,32 @@ pub(super) mod tests {
     use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
     use rnmpc_model::unicycle::DisturbedUnicycle;
 
+    /// The interior stages' patterns taken from stage 1 are those a probe of every
+    /// stage finds (robust and nominal schemes), and so are the whole OCP's structures.
+    #[test]
+    fn interior_stages_share_stage_one_patterns() {
+        for scheme in [Scheme::Robust, Scheme::Nominal] {
+            let fast = robot_ocp_of(scheme);
+            let mut full = fast.clone();
+            full.probe_sparsity(false);
+            full.build_structures();
+            assert_eq!(fast.core.patterns.len(), full.core.patterns.len());
+            for (k, (a, b)) in fast
+                .core
+                .patterns
+                .iter()
+                .zip(&full.core.patterns)
+                .enumerate()
+            {
+                assert!(a == b, "{scheme:?}: stage {k}");
+            }
+            assert_eq!(fast.jac_rows, full.jac_rows);
+            assert_eq!(fast.jac_cols, full.jac_cols);
+            assert_eq!(fast.hess_rows, full.hess_rows);
+            assert_eq!(fast.hess_cols, full.hess_cols);
+        }
+    }
+
     /// The robot's jet passes give the `Dual64` and `HyperDual64` passes' numbers bit for
     /// bit, and the cache returns them for the same inputs and recomputes them for others.
     #[test]
@@ -1376,6 +1402,21 @@ pub(super) mod tests {
         dynamics: F,
         constraints: H,
     ) -> RobustOcp<F, QuadraticTracking, QuadraticTerminal, H> {
+        robot_ocp_scheme(dynamics, constraints, Scheme::Robust)
+    }
+
+    /// [`robot_ocp`] of `scheme`.
+    fn robot_ocp_of(
+        scheme: Scheme,
+    ) -> RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles> {
+        robot_ocp_scheme(DisturbedUnicycle::new(0.2), robot_obstacles(), scheme)
+    }
+
+    fn robot_ocp_scheme<F: Dynamics, H: InequalityConstraints>(
+        dynamics: F,
+        constraints: H,
+        scheme: Scheme,
+    ) -> RobustOcp<F, QuadraticTracking, QuadraticTerminal, H> {
         let model = OcpModel {
             dynamics,
             stage_cost: QuadraticTracking {
@@ -1389,7 +1430,7 @@ pub(super) mod tests {
         };
         let config = OcpConfig {
             horizon: 4,
-            scheme: Scheme::Robust,
+            scheme,
             margin: Margin::Paper,
             sqrt_eps: 1e-8,
             discount: 0.99,
