@@ -123,7 +123,7 @@ fn sensitivities(c: &mut Criterion) {
 /// gradient and exact Hessian) and the update with its SDP projection. Measured twice:
 /// the steps alone (the sum of the run's per-step wall times, which include the update;
 /// what one of the 80 updates of a learning run costs), and the whole call, which also
-/// builds the two OCPs (their sparsity probes) and the learner once.
+/// builds the OCP (its sparsity probe; the `Q` workspace copies it) and the learner once.
 fn learning_update(c: &mut Criterion) {
     let s = scenario(15);
     let mut config = LearningConfig::from_scenario(&s);
