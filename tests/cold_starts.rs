@@ -59,9 +59,10 @@ fn robust_cold_starts_ahead_of_the_reference_solve() {
 
 /// The one-off solve of `rl-rnmpc solve` (cold start, continuation in `eps`, walk along
 /// the reference) 0.2 and 0.5 m ahead of, behind, left and right of the reference at
-/// three points of the lap, the gradient included: every one succeeds. (The first
-/// case, 0.5 m ahead at `k0 = 240` near the left bend's obstacle, needs the
-/// continuation.)
+/// three points of the lap, the gradient included, and `Q(s, a)` at the corner
+/// `a = (1, -1)` of the input box with its exact Hessian at the 0.5 m states: every one
+/// succeeds. (The first case, 0.5 m ahead at `k0 = 240` near the left bend's obstacle,
+/// needs the continuation.)
 #[test]
 fn one_off_solves_off_the_reference_succeed() {
     let s = Scenario::paper().unwrap();
@@ -93,7 +94,26 @@ fn one_off_solves_off_the_reference_succeed() {
                     .as_ref()
                     .is_some_and(|r| r.gradient.iter().all(|g| g.is_finite()));
                 if !(e.status.is_success() && gradient_ok && e.value.is_finite()) {
-                    failed.push((k0, dist, along, across, e.status));
+                    failed.push((k0, dist, along, across, None, e.status));
+                }
+                if dist == 0.5 {
+                    // Q(s, a) at a corner of the input box, with the exact Hessian.
+                    let a = [1.0, -1.0];
+                    let options = SensitivityOptions {
+                        exact_hessian: true,
+                        ..options
+                    };
+                    let q = ctl
+                        .evaluate_one_off(&state, k0, Some(&a), Some(options))
+                        .unwrap();
+                    total += 1;
+                    let hessian_ok = q
+                        .sensitivities
+                        .as_ref()
+                        .is_some_and(|r| r.exact_hessian.iter().all(|h| h.is_finite()));
+                    if !(q.status.is_success() && hessian_ok && q.u0 == a) {
+                        failed.push((k0, dist, along, across, Some(a), q.status));
+                    }
                 }
             }
         }
