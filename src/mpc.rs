@@ -77,9 +77,9 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
 
 /// Solver settings of a cold MPC solve: IPOPT's defaults with the adaptive barrier
 /// update and `tol = 1e-8`, and every unbounded variable pivoted with its defining row
-/// ([`PivotPairs::Unbounded`]): 96 of 96 robust cold starts 0.05 to 0.5 m off the
-/// reference solve with it, 73 without (`docs/ocp.md`, "Cold starts off the
-/// reference"). Warm solves keep [`PivotPairs::ZeroDiagonal`] ([`warm_settings`]), whose
+/// ([`PivotPairs::Unbounded`]): with it 95 of 96 robust one-off solves 0.05 to 0.5 m
+/// off the reference succeed, 73 without (`docs/ocp.md`, "Cold starts off the
+/// reference"; the 96th needs [`MpcController::evaluate_one_off`]'s continuation). Warm solves keep [`PivotPairs::ZeroDiagonal`] ([`warm_settings`]), whose
 /// factor is smaller. (`BoundMultInitMethod::MuBased` solves more cold starts, 38 of 40
 /// along the lap against 34, `docs/solver.md`, but made 16 of 328 solves of a
 /// warm-started closed-loop lap fail, against none: not the default.)

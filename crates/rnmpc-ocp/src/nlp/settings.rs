@@ -69,10 +69,10 @@ pub enum BoundMultInitMethod {
 ///
 /// Each paired variable without bounds sits next to the lowest-numbered equality row
 /// through it that is not yet taken, and the pair's Schur block is pivoted as two 1x1
-/// pivots or one 2x2 block (Bunch and Kaufman's test). On the robot's robust NMPC
-/// `Unbounded` solved 96 of 96 cold starts off the reference where `ZeroDiagonal`
-/// solved 73 (a robot that stops has `Sigma_1 = 0`, where the tightened rows' Hessian in
-/// `Sigma` is about `-1e11` times their multipliers, and a 1x1 pivot on it spoils the
+/// pivots or one 2x2 block (Bunch and Kaufman's test). On the robot's robust NMPC, with
+/// `Unbounded` 95 of 96 one-off solves off the reference succeeded where `ZeroDiagonal`
+/// managed 73 (a robot that stops has `Sigma_1 = 0`, where the tightened rows' Hessian
+/// in `Sigma` is about `-1e11` times their multipliers, and a 1x1 pivot on it spoils the
 /// factorisation); its factor has more fill (8 % more instructions per warm lap).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PivotPairs {
