@@ -79,8 +79,9 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
 /// update and `tol = 1e-8`, and every unbounded variable pivoted with its defining row
 /// ([`PivotPairs::Unbounded`]): with it 95 of 96 robust one-off solves 0.05 to 0.5 m
 /// off the reference succeed, 73 without (`docs/ocp.md`, "Cold starts off the
-/// reference"; the 96th needs [`MpcController::evaluate_one_off`]'s continuation). Warm solves keep [`PivotPairs::ZeroDiagonal`] ([`warm_settings`]), whose
-/// factor is smaller. (`BoundMultInitMethod::MuBased` solves more cold starts, 38 of 40
+/// reference"; the 96th needs [`MpcController::evaluate_one_off`]'s continuation).
+/// Warm solves keep [`PivotPairs::ZeroDiagonal`] ([`warm_settings`]), whose factor is
+/// smaller. (`BoundMultInitMethod::MuBased` solves more cold starts, 38 of 40
 /// along the lap against 34, `docs/solver.md`, but made 16 of 328 solves of a
 /// warm-started closed-loop lap fail, against none: not the default.)
 pub fn closed_loop_settings() -> Settings {
@@ -424,10 +425,17 @@ impl MpcController {
         let mut v = self.evaluate_v(state, k0, Start::Cold, v_sens)?;
         if !v.status.is_success() && self.policy.ocp.layout().robust() {
             // The problem is set (evaluate_v did it): the continuation in eps.
-            if let Some(mut e) = solve_eps_continuation(&mut self.policy, k0, v_sens)? {
-                e.iterations += v.iterations;
-                e.solve_time += v.solve_time;
-                v = e;
+            match solve_eps_continuation(&mut self.policy, k0, v_sens)? {
+                Ok(mut e) => {
+                    e.iterations += v.iterations;
+                    e.solve_time += v.solve_time;
+                    v = e;
+                }
+                // Counted in the totals of the evaluation that is returned.
+                Err((iterations, time)) => {
+                    v.iterations += iterations;
+                    v.solve_time += time;
+                }
             }
         }
         if !v.status.is_success() {
@@ -566,15 +574,16 @@ const EPS_CONTINUATION_TOL: f64 = 1e-6;
 
 /// The continuation in `eps` of the guarded root (`docs/ocp.md`, "Cold starts off the
 /// reference"): cold at `1e4 eps`, warm at `1e2 eps`, then a warm solve of the NLP itself
-/// through [`solve_workspace`]. `None` when an intermediate solve fails (nothing is
-/// counted then); the OCP's `eps` is restored in every case.
+/// through [`solve_workspace`]. When an intermediate solve fails, `Err((iterations,
+/// time))` of the attempt (no status is counted then); the OCP's `eps` is restored in
+/// every case.
 fn solve_eps_continuation(
     w: &mut Workspace,
     k0: usize,
     sensitivities: Option<SensitivityOptions>,
-) -> Result<Option<Evaluation>, MpcError> {
-    fn steps(w: &mut Workspace, eps: f64) -> Result<Option<(usize, f64)>, MpcError> {
-        let (mut iterations, mut time) = (0, 0.0);
+) -> Result<Result<Evaluation, (usize, f64)>, MpcError> {
+    /// `Ok(true)` when every intermediate solve succeeded; the attempts in `spent`.
+    fn steps(w: &mut Workspace, eps: f64, spent: &mut (usize, f64)) -> Result<bool, MpcError> {
         for (i, factor) in EPS_CONTINUATION.into_iter().enumerate() {
             w.ocp.set_sqrt_eps(eps * factor)?;
             let base = if i == 0 {
@@ -588,25 +597,26 @@ fn solve_eps_continuation(
                 ..base.clone()
             })?;
             let sol = w.solver.solve(&mut w.ocp, (i > 0).then_some(&w.warm))?;
-            iterations += sol.statistics.iterations;
-            time += sol.statistics.time_total;
+            spent.0 += sol.statistics.iterations;
+            spent.1 += sol.statistics.time_total;
             if !sol.status.is_success() {
-                return Ok(None);
+                return Ok(false);
             }
             w.warm.copy_from_solution(sol);
         }
-        Ok(Some((iterations, time)))
+        Ok(true)
     }
     let eps = w.ocp.config().sqrt_eps;
-    let outcome = steps(w, eps);
+    let mut spent = (0, 0.0);
+    let outcome = steps(w, eps, &mut spent);
     w.ocp.set_sqrt_eps(eps)?;
-    let Some((iterations, time)) = outcome? else {
-        return Ok(None);
-    };
+    if !outcome? {
+        return Ok(Err(spent));
+    }
     let mut e = solve_workspace(w, k0, Mode::Warm, sensitivities)?;
-    e.iterations += iterations;
-    e.solve_time += time;
-    Ok(Some(e))
+    e.iterations += spent.0;
+    e.solve_time += spent.1;
+    Ok(Ok(e))
 }
 
 fn solve_workspace(

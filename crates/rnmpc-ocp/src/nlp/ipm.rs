@@ -439,14 +439,19 @@ impl Ipm {
             let j = xf[jf];
             !finite_bound(x_l[j]) && !finite_bound(x_u[j])
         };
-        let pivot_pairs = match pivot_pairs {
-            PivotPairs::Off => Vec::new(),
-            PivotPairs::ZeroDiagonal => {
-                structural_pairs(nf, ma, &hess, &jac, unbounded, is_eq_row, true)
-            }
-            PivotPairs::Unbounded => {
-                structural_pairs(nf, ma, &hess, &jac, unbounded, is_eq_row, false)
-            }
+        let pivot_pairs = if pivot_pairs == PivotPairs::Off {
+            Vec::new()
+        } else {
+            let zero_diagonal_only = pivot_pairs == PivotPairs::ZeroDiagonal;
+            structural_pairs(
+                nf,
+                ma,
+                &hess,
+                &jac,
+                unbounded,
+                is_eq_row,
+                zero_diagonal_only,
+            )
         };
         let kkt_pairs: Vec<(usize, usize)> =
             pivot_pairs.iter().map(|&(j, k)| (j, nf + k)).collect();
