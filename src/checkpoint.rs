@@ -480,6 +480,8 @@ pub fn scenario_hash(scenario: &Scenario) -> u64 {
     s.learning.paper_step_size = 0.0;
     s.learning.hessian = HessianChoice::Exact;
     s.learning.max_step_norm = None;
+    // The evaluation does not act on a learning run.
+    s.evaluation = wmr_sim::scenario::EvaluationSpec::default();
     let text = ron::to_string(&s).unwrap_or_default();
     fnv1a(text.as_bytes())
 }

@@ -25,6 +25,9 @@ pub struct ClosedLoopOptions {
     pub seed: Option<u64>,
     /// Trajectory CSV output.
     pub csv: Option<PathBuf>,
+    /// Run the robust NMPC at this theta (plain or structured RON) instead of the
+    /// scenario's.
+    pub theta: Option<PathBuf>,
 }
 
 /// Percentile `q` in `[0, 1]` of sorted values (nearest rank).
@@ -45,6 +48,10 @@ pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
     if let Some(seed) = options.seed {
         scenario.seeds.base = seed;
     }
+    if let Some(path) = &options.theta {
+        let theta = crate::solve::read_theta(path, scenario.horizon)?;
+        scenario.theta = wmr_sim::scenario::ThetaSpec::from_canonical(scenario.horizon, &theta)?;
+    }
     let steps = options.steps.unwrap_or(scenario.reference.lap_steps);
     if steps == 0 {
         return Err(AppError::Argument {
@@ -64,9 +71,15 @@ pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
     let mut iters: Vec<f64> = r.iterations.iter().map(|&i| i as f64).collect();
     iters.sort_by(f64::total_cmp);
     let mut s = format!(
-        "{:?} NMPC, scenario `{}`, seed {}, {steps} steps\n\
+        "{:?} NMPC, scenario `{}`, seed {}, {steps} steps{}\n\
          lap          J  violating steps  max h   min clearance\n",
-        options.scheme, scenario.name, scenario.seeds.base
+        options.scheme,
+        scenario.name,
+        scenario.seeds.base,
+        options
+            .theta
+            .as_ref()
+            .map_or_else(String::new, |p| format!(", theta from {}", p.display()))
     );
     for lap in &r.run.laps {
         let _ = writeln!(

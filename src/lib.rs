@@ -6,10 +6,12 @@
 pub mod checkpoint;
 pub mod closed_loop;
 pub mod closed_loop_cli;
+pub mod evaluate;
 pub mod learn;
 pub mod mpc;
 pub mod simulate;
 pub mod solve;
+pub mod stats;
 pub mod study;
 
 /// Errors of the application layer.

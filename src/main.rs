@@ -2,6 +2,8 @@
 //!
 //! * `simulate`: the plant in closed loop under the hand-written Kanayama law;
 //! * `closed-loop`: an NMPC scheme on the real plant, with lap and solver statistics;
+//! * `evaluate`: frozen thetas on held-out plant seeds, paired against the unlearned
+//!   robust NMPC, with confidence intervals;
 //! * `learn`: second-order LSTDQ on the real plant, checkpointing after every update
 //!   (`--resume` continues a checkpoint's run);
 //! * `study`: the reproduction study's closed loops, as raw data for `cargo xtask reproduce`;
@@ -15,6 +17,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand, ValueEnum};
 use rl_rnmpc::AppError;
 use rl_rnmpc::closed_loop_cli::{ClosedLoopOptions, closed_loop};
+use rl_rnmpc::evaluate::{EvaluateCliOptions, evaluate_cli};
 use rl_rnmpc::learn::{LearnOptions, learn};
 use rl_rnmpc::simulate::{SimulateOptions, simulate};
 use rl_rnmpc::solve::{HessianKind, SolveOptions, solve};
@@ -96,6 +99,38 @@ enum Command {
         /// Write the trajectory as CSV to this file.
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// The robust NMPC at this theta (plain or structured RON, as `solve --theta`).
+        #[arg(long)]
+        theta: Option<PathBuf>,
+    },
+    /// Judge frozen thetas on held-out plant seeds: the nominal NMPC, the unlearned
+    /// robust NMPC and each --theta on the same disturbances, the change of the mean J
+    /// per lap against the unlearned robust NMPC with a 95 % interval.
+    Evaluate {
+        /// Scenario file (RON).
+        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
+        scenario: PathBuf,
+        /// A theta to evaluate (repeatable; plain or structured RON).
+        #[arg(long)]
+        theta: Vec<PathBuf>,
+        /// Number of evaluation seeds (default: the scenario's, 5).
+        #[arg(long)]
+        eval_seeds: Option<usize>,
+        /// The first evaluation seed (default: the scenario's, 1).
+        #[arg(long)]
+        first_eval_seed: Option<u64>,
+        /// Laps per closed loop (default: the scenario's).
+        #[arg(long)]
+        laps: Option<usize>,
+        /// Also run the yardstick: uniform sigma and Lambda scales of the scenario.
+        #[arg(long)]
+        sweep: bool,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Write evaluation.csv and evaluation_seeds.csv into this folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Learn theta on the real plant with second-order LSTDQ; writes theta_NNN.ron,
     /// checkpoint_NNN.ron and learning.csv after every update and laps.csv into --out.
@@ -257,12 +292,35 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             steps,
             seed,
             csv,
+            theta,
         } => closed_loop(&ClosedLoopOptions {
             scenario,
             scheme: scheme.into(),
             steps,
             seed,
             csv,
+            theta,
+        })
+        .map(|text| (text, true)),
+        Command::Evaluate {
+            scenario,
+            theta,
+            eval_seeds,
+            first_eval_seed,
+            laps,
+            sweep,
+            jobs,
+            out,
+        } => evaluate_cli(&EvaluateCliOptions {
+            scenario,
+            thetas: theta,
+            seeds: eval_seeds,
+            first_seed: first_eval_seed,
+            laps,
+            sweep,
+            jobs,
+            out,
+            progress: true,
         })
         .map(|text| (text, true)),
         Command::Learn {

@@ -109,6 +109,15 @@ pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, Ap
             ),
         });
     }
+    ThetaSpec::from_canonical(horizon, &theta)
+        .and_then(|spec| spec.validate(horizon))
+        .map_err(|e| AppError::Theta {
+            path: path.display().to_string(),
+            reason: match e {
+                wmr_sim::ScenarioError::Invalid { field, reason } => format!("`{field}` {reason}"),
+                other => other.to_string(),
+            },
+        })?;
     Ok(theta)
 }
 

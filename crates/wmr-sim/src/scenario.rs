@@ -142,7 +142,7 @@ pub struct RobustSpec {
     pub feedback: Feedback,
 }
 
-/// The plant's disturbance levels.
+/// The plant's disturbances `d1 ~ N(mean_d1, std_d1^2)`, `d2 ~ N(mean_d2, std_d2^2)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
@@ -150,6 +150,45 @@ pub struct NoiseSpec {
     pub std_d1: f64,
     /// Standard deviation of `d2` (heading).
     pub std_d2: f64,
+    /// Mean of `d1` (default 0; e.g. `-0.1`: the robot runs 10 % slower than commanded).
+    #[serde(default)]
+    pub mean_d1: f64,
+    /// Mean of `d2` (default 0).
+    #[serde(default)]
+    pub mean_d2: f64,
+}
+
+/// How learned parameters are judged: frozen, without exploration, on plant seeds that
+/// no learning run uses, against the unlearned robust NMPC on the same disturbances
+/// (`docs/evaluation.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluationSpec {
+    /// The first evaluation seed: the seeds are `first_seed, first_seed + 1, ...`.
+    pub first_seed: u64,
+    /// The number of evaluation seeds `K` (at least 2, for an interval).
+    pub seeds: usize,
+    /// Laps of every evaluation closed loop (default: the scenario's `laps`).
+    #[serde(default)]
+    pub laps: Option<usize>,
+    /// The yardstick: the robust NMPC with every `sigma_k` set to each of these values.
+    pub sweep_sigma: Vec<f64>,
+    /// The yardstick: the robust NMPC with `Lambda` scaled by each of these factors.
+    pub sweep_lambda_scale: Vec<f64>,
+}
+
+impl Default for EvaluationSpec {
+    /// Seeds 1 to 5; uniform `sigma` in `{0.5, 1, 1.5, 2, 3.5}`; `Lambda` scaled by
+    /// `{0.25, 0.5, 2}`.
+    fn default() -> Self {
+        Self {
+            first_seed: 1,
+            seeds: 5,
+            laps: None,
+            sweep_sigma: vec![0.5, 1.0, 1.5, 2.0, 3.5],
+            sweep_lambda_scale: vec![0.25, 0.5, 2.0],
+        }
+    }
 }
 
 /// The RL parameters `theta = {M, dbar, Lambda, sigma}` in structured form.
@@ -214,6 +253,37 @@ impl ThetaSpec {
             lambda,
             sigma,
         })
+    }
+
+    /// Checks every entry's domain for horizon `horizon`: finite, `dbar` and `sigma` of
+    /// the horizon's length, `Lambda` positive semidefinite (smallest eigenvalue at least
+    /// `-1e-12` times the largest magnitude), `sigma >= 0`. The one check of a theta,
+    /// wherever it enters (scenario, theta file, checkpoint).
+    ///
+    /// # Errors
+    /// [`ScenarioError::Invalid`] naming the first offending entry (`theta.sigma[3]`).
+    pub fn validate(&self, horizon: usize) -> Result<(), ScenarioError> {
+        finite("theta.m", &self.m)?;
+        length("theta.dbar", self.dbar.len(), horizon, "the horizon")?;
+        for (k, d) in self.dbar.iter().enumerate() {
+            finite(&format!("theta.dbar[{k}]"), d)?;
+        }
+        finite("theta.lambda", &self.lambda)?;
+        let eig = symmetric_eigenvalues(3, &self.lambda_matrix())
+            .ok_or_else(|| invalid("theta.lambda", "must be finite"))?;
+        let scale = eig.iter().fold(1.0_f64, |a, e| a.max(e.abs()));
+        if eig[0] < -1e-12 * scale {
+            return Err(invalid(
+                "theta.lambda",
+                format!(
+                    "must be positive semidefinite; its smallest eigenvalue is {:e}",
+                    eig[0]
+                ),
+            ));
+        }
+        length("theta.sigma", self.sigma.len(), horizon, "the horizon")?;
+        non_negative("theta.sigma", &self.sigma)?;
+        Ok(())
     }
 
     /// `Lambda` as a full row-major 3x3 matrix.
@@ -294,6 +364,9 @@ pub struct Scenario {
     pub learning: LearningSpec,
     /// Seeds.
     pub seeds: Seeds,
+    /// The held-out evaluation of learned parameters (default: [`EvaluationSpec::default`]).
+    #[serde(default)]
+    pub evaluation: EvaluationSpec,
 }
 
 fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
@@ -489,28 +562,10 @@ impl Scenario {
 
         non_negative("noise.std_d1", &[self.noise.std_d1])?;
         non_negative("noise.std_d2", &[self.noise.std_d2])?;
+        finite("noise.mean_d1", &[self.noise.mean_d1])?;
+        finite("noise.mean_d2", &[self.noise.mean_d2])?;
 
-        let t = &self.theta;
-        finite("theta.m", &t.m)?;
-        length("theta.dbar", t.dbar.len(), self.horizon, "the horizon")?;
-        for (k, d) in t.dbar.iter().enumerate() {
-            finite(&format!("theta.dbar[{k}]"), d)?;
-        }
-        finite("theta.lambda", &t.lambda)?;
-        let eig = symmetric_eigenvalues(3, &t.lambda_matrix())
-            .ok_or_else(|| invalid("theta.lambda", "must be finite"))?;
-        let scale = eig.iter().fold(1.0_f64, |a, e| a.max(e.abs()));
-        if eig[0] < -1e-12 * scale {
-            return Err(invalid(
-                "theta.lambda",
-                format!(
-                    "must be positive semidefinite; its smallest eigenvalue is {:e}",
-                    eig[0]
-                ),
-            ));
-        }
-        length("theta.sigma", t.sigma.len(), self.horizon, "the horizon")?;
-        non_negative("theta.sigma", &t.sigma)?;
+        self.theta.validate(self.horizon)?;
 
         let l = &self.learning;
         if l.batch_size == 0 {
@@ -522,7 +577,37 @@ impl Scenario {
             positive("learning.max_step_norm", &[r])?;
         }
         non_negative("learning.exploration_std", &l.exploration_std)?;
+
+        let e = &self.evaluation;
+        if e.seeds < 2 {
+            return Err(invalid(
+                "evaluation.seeds",
+                format!(
+                    "must be at least 2 (a confidence interval needs two pairs), got {}",
+                    e.seeds
+                ),
+            ));
+        }
+        if e.first_seed.checked_add(e.seeds as u64 - 1).is_none() {
+            return Err(invalid(
+                "evaluation.first_seed",
+                "leaves no room for the seeds after it (u64 overflow)",
+            ));
+        }
+        if e.laps == Some(0) {
+            return Err(invalid("evaluation.laps", "must be at least 1"));
+        }
+        non_negative("evaluation.sweep_sigma", &e.sweep_sigma)?;
+        non_negative("evaluation.sweep_lambda_scale", &e.sweep_lambda_scale)?;
         Ok(())
+    }
+
+    /// The evaluation seeds `first_seed, .., first_seed + seeds - 1`.
+    pub fn evaluation_seeds(&self) -> Vec<u64> {
+        let e = &self.evaluation;
+        (0..e.seeds as u64)
+            .map(|i| e.first_seed.wrapping_add(i))
+            .collect()
     }
 
     /// The reference path.
@@ -583,6 +668,8 @@ impl Scenario {
         NoiseLevels {
             std_d1: self.noise.std_d1,
             std_d2: self.noise.std_d2,
+            mean_d1: self.noise.mean_d1,
+            mean_d2: self.noise.mean_d2,
         }
     }
 

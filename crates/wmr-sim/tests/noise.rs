@@ -6,6 +6,8 @@ use wmr_sim::noise::{DisturbanceStream, GaussianStream, NoiseLevels};
 const LEVELS: NoiseLevels = NoiseLevels {
     std_d1: 0.2,
     std_d2: 0.4,
+    mean_d1: 0.0,
+    mean_d2: 0.0,
 };
 
 #[test]
@@ -130,4 +132,26 @@ fn a_stream_moved_to_a_word_position_continues_bit_for_bit() {
     }
     b.set_noise_word_pos(a.noise_word_pos());
     assert_eq!(a.step(&x, &[0.5, 0.0]), b.step(&x, &[0.5, 0.0]));
+}
+
+#[test]
+fn a_mean_shifts_every_draw_of_the_same_seed() {
+    let shifted = NoiseLevels {
+        mean_d1: -0.1,
+        mean_d2: 0.05,
+        ..LEVELS
+    };
+    let mut a = DisturbanceStream::plant(11, LEVELS);
+    let mut b = DisturbanceStream::plant(11, shifted);
+    let (mut sum, n) = ([0.0; 2], 20_000);
+    for _ in 0..n {
+        let (x, y) = (a.draw(), b.draw());
+        assert!((y[0] - x[0] + 0.1).abs() < 1e-15);
+        assert!((y[1] - x[1] - 0.05).abs() < 1e-15);
+        sum[0] += y[0];
+        sum[1] += y[1];
+    }
+    // Sample means within 4 standard errors of the set means.
+    assert!((sum[0] / n as f64 + 0.1).abs() < 4.0 * 0.2 / (n as f64).sqrt());
+    assert!((sum[1] / n as f64 - 0.05).abs() < 4.0 * 0.4 / (n as f64).sqrt());
 }
