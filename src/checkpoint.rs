@@ -480,8 +480,10 @@ pub fn scenario_hash(scenario: &Scenario) -> u64 {
     s.learning.paper_step_size = 0.0;
     s.learning.hessian = HessianChoice::Exact;
     s.learning.max_step_norm = None;
-    // The evaluation does not act on a learning run.
+    // The evaluation and the other learner's settings do not act on an LSTDQ run.
     s.evaluation = wmr_sim::scenario::EvaluationSpec::default();
+    s.learning.method = wmr_sim::scenario::LearningMethod::Lstdq;
+    s.learning.dpg = wmr_sim::scenario::DpgSpec::default();
     let text = ron::to_string(&s).unwrap_or_default();
     fnv1a(text.as_bytes())
 }

@@ -27,8 +27,8 @@ use std::time::Instant;
 
 use rl_lstdq::{
     EvaluationFailure, HessianKind, Learner, LearnerSettings, ParameterError, ProjectionOutcome,
-    PsdBlock, QApproximator, QEvaluation, StepConstraints, TiedParameters, Transition,
-    UpdateReport, ValueEvaluation, symmetric_block_tie,
+    PsdBlock, QApproximator, QEvaluation, StateFeatures, StepConstraints, TiedParameters,
+    Transition, UpdateReport, ValueEvaluation, WithBaseline, symmetric_block_tie,
 };
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_ocp::ocp::ThetaLayout;
@@ -36,7 +36,7 @@ use rnmpc_sens::SensitivityOptions;
 use wmr_sim::Scenario;
 use wmr_sim::closed_loop::StepRecord;
 use wmr_sim::laps::{LapRecorder, LapSummary};
-use wmr_sim::scenario::{HessianChoice, ThetaSpec};
+use wmr_sim::scenario::{HessianChoice, LearningMethod, ThetaSpec};
 
 use crate::AppError;
 use crate::checkpoint::{
@@ -44,6 +44,7 @@ use crate::checkpoint::{
     WorkspaceCheckpoint, scenario_hash,
 };
 use crate::closed_loop::FallbackPlan;
+use crate::features::{DEFAULT_HARMONICS, RobotFeatures};
 use crate::mpc::{Evaluation, MpcController, Start, closed_loop_settings};
 
 /// The robust NMPC as a parameterised Q-function (state `(px, py, psi, k)`).
@@ -227,6 +228,8 @@ impl QApproximator for RobotQ {
 pub struct LearnOptions {
     /// Scenario file.
     pub scenario: PathBuf,
+    /// The learner (default: the scenario's `learning.method`).
+    pub method: Option<LearningMethod>,
     /// Transitions (default: the scenario's).
     pub transitions: Option<usize>,
     /// Hessian override.
@@ -277,7 +280,7 @@ pub fn robot_constraints(layout: &rnmpc_ocp::ocp::ThetaLayout) -> StepConstraint
     }
 }
 
-fn write(path: &Path, text: &str) -> Result<(), AppError> {
+pub(crate) fn write(path: &Path, text: &str) -> Result<(), AppError> {
     std::fs::write(path, text).map_err(|source| AppError::Write {
         path: path.display().to_string(),
         source,
@@ -307,6 +310,10 @@ pub struct LearningConfig {
     /// antisymmetric directions are null directions of `A`. Outputs stay in the
     /// canonical order (with `M` symmetric).
     pub symmetric_m: bool,
+    /// Learn with a value baseline ([`rl_lstdq::WithBaseline`] with
+    /// [`RobotFeatures`]): `Q_theta + c' chi(s)`, `c` solved exactly at each update, so
+    /// that the TD fit places the level of the cost-to-go in `c`, not in `theta`.
+    pub value_baseline: bool,
 }
 
 impl LearningConfig {
@@ -319,6 +326,7 @@ impl LearningConfig {
             theta: None,
             max_step_norm: scenario.learning.max_step_norm,
             symmetric_m: false,
+            value_baseline: scenario.learning.value_baseline,
         }
     }
 }
@@ -391,7 +399,7 @@ fn checkpoint_of(
     first_update: usize,
     l: &Loop<'_>,
 ) -> Result<LearningCheckpoint, AppError> {
-    let controller = l.learner.approximator().inner().controller();
+    let controller = robot(l.learner.approximator()).controller();
     Ok(LearningCheckpoint {
         format: CHECKPOINT_FORMAT,
         scenario_hash: scenario_hash(scenario),
@@ -409,7 +417,7 @@ fn checkpoint_of(
         },
         fallback_plan: l.plan.inputs(),
         policy_failures: l.policy_failures,
-        failed_solves: l.learner.approximator().inner().failed_solves,
+        failed_solves: robot(l.learner.approximator()).failed_solves,
         policy: WorkspaceCheckpoint::from_memory(&controller.warm_memory(false)),
         action_value: WorkspaceCheckpoint::from_memory(&controller.warm_memory(true)),
     })
@@ -461,7 +469,14 @@ pub fn run_learning_resumable(
         argument: "initial theta".into(),
         reason: e.to_string(),
     })?;
+    let features = BaselineFeatures(
+        config
+            .value_baseline
+            .then(|| RobotFeatures::new(scenario, DEFAULT_HARMONICS)),
+    );
+    let approx = WithBaseline::new(approx, features);
     let constraints = approx
+        .inner()
         .reduce_constraints(&robot_constraints(&layout))
         .map_err(|e| AppError::Argument {
             argument: "learning settings".into(),
@@ -478,6 +493,7 @@ pub fn run_learning_resumable(
         seed: scenario.seeds.base,
         batch_size: scenario.learning.batch_size,
         max_step_norm: config.max_step_norm,
+        exact_parameters: approx.baseline_indices().collect(),
         ..LearnerSettings::default()
     };
     let mut learner = Learner::new(approx, settings).map_err(|e| AppError::Argument {
@@ -527,7 +543,7 @@ pub fn run_learning_resumable(
         let acted = learner.act(&s, &mut a).map_err(learner_error)?;
         let ok = acted.is_ok();
         if ok {
-            plan.keep(learner.approximator().inner().controller());
+            plan.keep(robot(learner.approximator()).controller());
         } else {
             run.policy_failures += 1;
             a = plan.next(scenario, reference.input(k)).0;
@@ -582,27 +598,51 @@ pub fn run_learning_resumable(
     }
     run.laps = laps.laps().to_vec();
     run.dropped = learner.dropped_total();
-    let controller = learner.approximator().inner().controller();
+    let controller = robot(learner.approximator()).controller();
     run.policy_solves = controller.policy_counts().total();
     run.policy_failed_solves = controller.policy_counts().failed;
     run.q_solves = controller.q_counts().total();
     run.q_failed_solves = controller.q_counts().failed;
-    run.theta = learner.approximator().inner().parameters().to_vec();
+    run.theta = robot(learner.approximator()).parameters().to_vec();
     Ok(run)
 }
 
 /// The learner's approximator: the robot's `Q` seen through the parameter ties of
-/// [`LearningConfig::symmetric_m`] (no tie otherwise).
-pub type RobotLearnerQ = TiedParameters<RobotQ>;
+/// [`LearningConfig::symmetric_m`] (no tie otherwise), with the value baseline of
+/// [`LearningConfig::value_baseline`] (none otherwise).
+pub type RobotLearnerQ = WithBaseline<TiedParameters<RobotQ>, BaselineFeatures>;
+
+/// The robot's `Q` inside the learner's approximator.
+fn robot(q: &RobotLearnerQ) -> &RobotQ {
+    q.inner().inner()
+}
+
+/// The value baseline's features: [`RobotFeatures`], or none.
+#[derive(Debug, Clone)]
+pub struct BaselineFeatures(Option<RobotFeatures>);
+
+impl StateFeatures for BaselineFeatures {
+    fn num_features(&self) -> usize {
+        self.0.as_ref().map_or(0, StateFeatures::num_features)
+    }
+
+    fn features(&self, state: &[f64], out: &mut [f64]) {
+        if let Some(f) = &self.0 {
+            f.features(state, out);
+        }
+    }
+}
 
 /// An update report with its parameter vectors and steps in the canonical order
 /// (`theta = T phi`, `d_theta = T d_phi`; the identity without ties).
 fn canonical_report(q: &RobotLearnerQ, mut r: UpdateReport) -> Result<UpdateReport, AppError> {
     let expand = |v: &[f64]| {
-        q.expand(v).map_err(|e| AppError::Argument {
-            argument: "learner".into(),
-            reason: e.to_string(),
-        })
+        q.inner()
+            .expand(q.split(v))
+            .map_err(|e| AppError::Argument {
+                argument: "learner".into(),
+                reason: e.to_string(),
+            })
     };
     r.theta_before = expand(&r.theta_before)?;
     r.theta_after = expand(&r.theta_after)?;
@@ -628,7 +668,7 @@ fn restore(
     learner
         .restore_state(&c.learner.to_state(p))
         .map_err(|e| resume("learner", e.to_string()))?;
-    let q = learner.approximator_mut().inner_mut();
+    let q = learner.approximator_mut().inner_mut().inner_mut();
     q.failed_solves = c.failed_solves;
     q.controller
         .restore_warm_memory(false, &c.policy.to_memory())
@@ -777,6 +817,13 @@ fn earlier_rows(
 /// [`AppError`] for a bad scenario, theta file, checkpoint or output folder; failed
 /// solves are not errors (they are dropped and counted).
 pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
+    let method = match options.method {
+        Some(m) => m,
+        None => Scenario::load(&options.scenario)?.learning.method,
+    };
+    if method == LearningMethod::Dpg {
+        return crate::policy_gradient::learn_dpg(options);
+    }
     let resume = match &options.resume {
         Some(path) => {
             if options.theta.is_some() {

@@ -23,7 +23,7 @@ use rl_rnmpc::simulate::{SimulateOptions, simulate};
 use rl_rnmpc::solve::{HessianKind, SolveOptions, solve};
 use rl_rnmpc::study::{StudyCliOptions, study_cli};
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::scenario::{HessianChoice, Margin};
+use wmr_sim::scenario::{HessianChoice, LearningMethod, Margin};
 
 #[derive(Debug, Parser)]
 #[command(name = "rl-rnmpc", version, about = "RL-tuned approximate robust NMPC")]
@@ -55,6 +55,23 @@ enum MarginArg {
     Paper,
     /// m(sigma) = sigma.
     Radius,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum MethodArg {
+    /// Second-order LSTD Q-learning (the paper's).
+    Lstdq,
+    /// The deterministic policy gradient with an LSTD critic.
+    Dpg,
+}
+
+impl From<MethodArg> for LearningMethod {
+    fn from(m: MethodArg) -> Self {
+        match m {
+            MethodArg::Lstdq => LearningMethod::Lstdq,
+            MethodArg::Dpg => LearningMethod::Dpg,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -132,12 +149,16 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Learn theta on the real plant with second-order LSTDQ; writes theta_NNN.ron,
-    /// checkpoint_NNN.ron and learning.csv after every update and laps.csv into --out.
+    /// Learn theta on the real plant (second-order LSTDQ, or the policy gradient with
+    /// --method dpg); writes theta_NNN.ron and learning.csv after every update (and, for
+    /// LSTDQ, checkpoint_NNN.ron) and laps.csv into --out.
     Learn {
         /// Scenario file (RON).
         #[arg(long, default_value = "scenarios/wmr_paper.ron")]
         scenario: PathBuf,
+        /// The learner (default: the scenario's `learning.method`).
+        #[arg(long, value_enum)]
+        method: Option<MethodArg>,
         /// Transitions (default: the scenario's, 8000).
         #[arg(long)]
         transitions: Option<usize>,
@@ -325,6 +346,7 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
         .map(|text| (text, true)),
         Command::Learn {
             scenario,
+            method,
             transitions,
             hessian,
             seed,
@@ -338,6 +360,7 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
         } => {
             let summary = learn(&LearnOptions {
                 scenario,
+                method: method.map(Into::into),
                 transitions,
                 hessian: hessian.map(|h| match h {
                     HessianArg::Exact => HessianChoice::Exact,

@@ -11,6 +11,7 @@ use wmr_sim::scenario::{HessianChoice, ThetaSpec};
 
 fn options(hessian: HessianChoice, alpha: f64, out: &str) -> LearnOptions {
     LearnOptions {
+        method: None,
         scenario: concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/wmr_paper.ron").into(),
         transitions: Some(115),
         hessian: Some(hessian),

@@ -437,6 +437,7 @@ fn a_damaged_checkpoint_file_is_an_error_not_a_panic() {
     // Through the CLI's entry point: a missing file, a damaged file, --theta with it.
     let scenario: PathBuf = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/wmr_paper.ron").into();
     let options = |resume: &Path, theta: Option<PathBuf>| LearnOptions {
+        method: None,
         scenario: scenario.clone(),
         transitions: None,
         hessian: None,
@@ -474,6 +475,7 @@ fn the_cli_continues_learning_csv_theta_files_and_laps() {
     let scenario = d.join("scenario.ron");
     std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
     let options = |out: PathBuf, resume: Option<PathBuf>| LearnOptions {
+        method: None,
         scenario: scenario.clone(),
         transitions: Some(70),
         hessian: None,

@@ -44,6 +44,37 @@ pub(crate) fn sym_eigenvalues(m: &[f64], n: usize) -> Result<Vec<f64>, crate::Ls
         .map_err(|e| crate::LstdqError::LinearAlgebra(format!("symmetric eigenvalues: {e:?}")))
 }
 
+/// The truncated-SVD pseudo-inverse of the `n x n` matrix `a` (singular values at most
+/// `rel_cutoff` times the largest are dropped), row-major.
+pub(crate) fn pseudo_inverse(
+    a: &[f64],
+    n: usize,
+    rel_cutoff: f64,
+) -> Result<Vec<f64>, crate::LstdqError> {
+    let mut out = vec![0.0; n * n];
+    if n == 0 {
+        return Ok(out);
+    }
+    let svd = to_mat(a, n, n)
+        .svd()
+        .map_err(|e| crate::LstdqError::LinearAlgebra(format!("SVD: {e:?}")))?;
+    let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
+    let smax = s[0];
+    for k in 0..n {
+        if !(s[k] > rel_cutoff * smax && s[k] > 0.0) {
+            continue;
+        }
+        let inv = 1.0 / s[k];
+        for i in 0..n {
+            let vi = v[(i, k)] * inv;
+            for j in 0..n {
+                out[i * n + j] += vi * u[(j, k)];
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Lower Cholesky factor of the symmetric `n x n` matrix `s`, or `None` when `s` is
 /// not (numerically) positive definite.
 pub(crate) fn cholesky(s: &[f64], n: usize) -> Option<Vec<f64>> {

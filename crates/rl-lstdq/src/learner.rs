@@ -276,6 +276,20 @@ pub struct LearnerSettings {
     /// `None`: no limit. It guards against the steps along the barely-determined
     /// directions that the pseudo-inverse of an ill-conditioned `A` amplifies.
     pub max_step_norm: Option<f64>,
+    /// Parameters solved exactly at every update (sorted indices): they take the full
+    /// Newton step given the step of the others, without `alpha`, trust region or
+    /// projection, e.g. the weights of a value baseline ([`crate::WithBaseline`]), which
+    /// are linear in `Q` and only place its level. Writing the update's system by
+    /// blocks, `r` the rest and `e` these,
+    ///
+    /// ```text
+    ///   (A_rr - A_re A_ee^+ A_er) F_r = -alpha (b_r - A_re A_ee^+ b_e),
+    ///   d_e = -A_ee^+ (b_e + A_er d_r),
+    /// ```
+    ///
+    /// with `d_r` the step of the rest after the trust region and the projection.
+    /// Empty by default.
+    pub exact_parameters: Vec<usize>,
 }
 
 impl Default for LearnerSettings {
@@ -290,6 +304,7 @@ impl Default for LearnerSettings {
             seed: 0,
             batch_size: 100,
             max_step_norm: None,
+            exact_parameters: Vec::new(),
         }
     }
 }
@@ -318,6 +333,31 @@ impl LearnerSettings {
             return Err(LstdqError::InvalidSetting {
                 field: "batch_size",
                 reason: "must be positive".into(),
+            });
+        }
+        if self.exact_parameters.windows(2).any(|w| w[0] >= w[1])
+            || self.exact_parameters.last().is_some_and(|&i| i >= p)
+        {
+            return Err(LstdqError::InvalidSetting {
+                field: "exact_parameters",
+                reason: format!("must be increasing indices below {p}"),
+            });
+        }
+        if self
+            .constraints
+            .nonnegative
+            .iter()
+            .chain(
+                self.constraints
+                    .psd_blocks
+                    .iter()
+                    .flat_map(|b| b.indices.iter()),
+            )
+            .any(|i| self.exact_parameters.binary_search(i).is_ok())
+        {
+            return Err(LstdqError::InvalidSetting {
+                field: "exact_parameters",
+                reason: "an exactly solved parameter cannot be constrained".into(),
             });
         }
         if self.exploration_std.len() != m {
@@ -734,24 +774,73 @@ impl<A: QApproximator> Learner<A> {
             return Err(LstdqError::EmptyBatch);
         };
         let theta_before = self.approx.parameters().to_vec();
-        let newton = newton_step(
-            &a,
-            &b,
+        let p = theta_before.len();
+        let exact = &self.settings.exact_parameters;
+        let rest: Vec<usize> = (0..p).filter(|i| exact.binary_search(i).is_err()).collect();
+        // The exactly solved block: A_ee^+ (empty when there is none).
+        let (ne, nr) = (exact.len(), rest.len());
+        let a_ref: &[f64] = &a;
+        let block = |rows: &[usize], cols: &[usize]| -> Vec<f64> {
+            rows.iter()
+                .flat_map(|&i| cols.iter().map(move |&j| a_ref[i * p + j]))
+                .collect()
+        };
+        let a_ee_inv = crate::dense::pseudo_inverse(&block(exact, exact), ne, 1e-12)?;
+        let a_re = block(&rest, exact);
+        let a_er = block(exact, &rest);
+        let b_e: Vec<f64> = exact.iter().map(|&i| b[i]).collect();
+        // The Schur complement and its right-hand side.
+        let (s_rr, s_b) = if ne == 0 {
+            (a.clone(), b.clone())
+        } else {
+            let x = crate::dense::matmul(&a_ee_inv, &a_er, ne, ne, nr);
+            let y = crate::dense::matmul(&a_ee_inv, &b_e, ne, ne, 1);
+            let mut s_rr = block(&rest, &rest);
+            let corr = crate::dense::matmul(&a_re, &x, nr, ne, nr);
+            s_rr.iter_mut().zip(&corr).for_each(|(s, c)| *s -= c);
+            let corr_b = crate::dense::matmul(&a_re, &y, nr, ne, 1);
+            let s_b: Vec<f64> = rest.iter().zip(&corr_b).map(|(&i, c)| b[i] - c).collect();
+            (s_rr, s_b)
+        };
+        let reduced = newton_step(
+            &s_rr,
+            &s_b,
             self.settings.step_size,
             &self.settings.regularisation,
         )?;
+        let mut full_step = vec![0.0; p];
+        for (k, &i) in rest.iter().enumerate() {
+            full_step[i] = reduced.step[k];
+        }
+        let newton = crate::newton::NewtonStep {
+            step: full_step,
+            conditioning: reduced.conditioning,
+        };
         let step_norm = newton.step.iter().map(|f| f * f).sum::<f64>().sqrt();
         let trust_region_scale = match self.settings.max_step_norm {
             Some(r) if step_norm > r => r / step_norm,
             _ => 1.0,
         };
         let limited: Vec<f64> = newton.step.iter().map(|f| f * trust_region_scale).collect();
-        let projection = project_step(
+        let mut projection = project_step(
             &theta_before,
             &limited,
             &self.settings.constraints,
             &self.settings.projection,
         )?;
+        if ne > 0 {
+            // d_e = -A_ee^+ (b_e + A_er d_r), with the d_r actually taken.
+            let d_r: Vec<f64> = rest.iter().map(|&i| projection.step_after[i]).collect();
+            let rhs: Vec<f64> = crate::dense::matmul(&a_er, &d_r, ne, nr, 1)
+                .iter()
+                .zip(&b_e)
+                .map(|(x, y)| x + y)
+                .collect();
+            let d_e = crate::dense::matmul(&a_ee_inv, &rhs, ne, ne, 1);
+            for (k, &i) in exact.iter().enumerate() {
+                projection.step_after[i] = -d_e[k];
+            }
+        }
         let theta_after: Vec<f64> = theta_before
             .iter()
             .zip(&projection.step_after)

@@ -41,19 +41,24 @@
 #![deny(missing_docs)]
 
 pub mod approximator;
+pub mod baseline;
 pub mod batch;
 mod dense;
+pub mod dpg;
 pub mod error;
 pub mod exploration;
 pub mod learner;
 pub mod lqr;
 pub mod newton;
+pub mod policy;
 pub mod projection;
 pub mod tied;
 
 pub use approximator::{
     EvaluationFailure, HessianKind, QApproximator, QEvaluation, ValueEvaluation,
 };
+pub use baseline::{StateFeatures, WithBaseline};
+pub use dpg::{DpgLearner, DpgRecordOutcome, DpgSettings, DpgUpdateReport, GradientKind};
 pub use error::{LstdqError, ParameterError};
 pub use exploration::GaussianExploration;
 pub use learner::{
@@ -61,6 +66,7 @@ pub use learner::{
     Transition, UpdateReport, ValueCache, evaluate_transition, evaluate_transitions_parallel,
 };
 pub use newton::{Conditioning, NewtonStep, Regularisation, newton_step};
+pub use policy::{PolicyApproximator, PolicyEvaluation};
 pub use projection::{
     ProjectionFallback, ProjectionOutcome, ProjectionReport, ProjectionSettings, PsdBlock,
     SdpStatus, StepConstraints, StepNorm, project_step,

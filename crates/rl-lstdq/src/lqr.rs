@@ -476,3 +476,115 @@ mod tests {
         assert!((v.action[0] + s.gain[0] * 2.0).abs() < 1e-12);
     }
 }
+
+/// The linear policy `u = -K x` with `theta = K` (row-major `m x n`), for the
+/// policy-gradient learner: `d u_i / d K_ij = -x_j`. Its critic baseline features are
+/// `chi(x) = (1, x_i x_j for i <= j)`, which hold the value `x'P_K x + c` of every gain
+/// exactly, so the compatible critic is exact in expectation and the deterministic
+/// policy gradient converges to the optimal gain of [`LqrProblem::solve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearPolicy {
+    n: usize,
+    m: usize,
+    discount: f64,
+    gain: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+impl LinearPolicy {
+    /// `u = -K x` for `n` states and `m` actions, unbounded actions.
+    ///
+    /// # Errors
+    /// A gain of the wrong length or not finite, or a discount outside `(0, 1]`.
+    pub fn new(n: usize, m: usize, discount: f64, gain: &[f64]) -> Result<Self, LstdqError> {
+        check_parameters(gain, n * m)?;
+        if !(discount > 0.0 && discount <= 1.0) {
+            return Err(LstdqError::InvalidSetting {
+                field: "discount",
+                reason: format!("{discount} is not in (0, 1]"),
+            });
+        }
+        Ok(Self {
+            n,
+            m,
+            discount,
+            gain: gain.to_vec(),
+            lower: vec![f64::NEG_INFINITY; m],
+            upper: vec![f64::INFINITY; m],
+        })
+    }
+}
+
+impl crate::policy::PolicyApproximator for LinearPolicy {
+    fn num_parameters(&self) -> usize {
+        self.n * self.m
+    }
+
+    fn state_dim(&self) -> usize {
+        self.n
+    }
+
+    fn action_dim(&self) -> usize {
+        self.m
+    }
+
+    fn num_value_features(&self) -> usize {
+        1 + self.n * (self.n + 1) / 2
+    }
+
+    fn parameters(&self) -> &[f64] {
+        &self.gain
+    }
+
+    fn set_parameters(&mut self, theta: &[f64]) -> Result<(), ParameterError> {
+        check_parameters(theta, self.n * self.m)?;
+        self.gain.copy_from_slice(theta);
+        Ok(())
+    }
+
+    fn discount(&self) -> f64 {
+        self.discount
+    }
+
+    fn action_lower_bounds(&self) -> &[f64] {
+        &self.lower
+    }
+
+    fn action_upper_bounds(&self) -> &[f64] {
+        &self.upper
+    }
+
+    fn evaluate_policy(
+        &mut self,
+        state: &[f64],
+    ) -> Result<crate::policy::PolicyEvaluation, EvaluationFailure> {
+        let (n, m) = (self.n, self.m);
+        if state.len() != n {
+            return Err(EvaluationFailure::new(format!(
+                "state of length {}, expected {n}",
+                state.len()
+            )));
+        }
+        let action: Vec<f64> = (0..m)
+            .map(|i| -(0..n).map(|j| self.gain[i * n + j] * state[j]).sum::<f64>())
+            .collect();
+        let mut jacobian = vec![0.0; m * n * m];
+        for i in 0..m {
+            for j in 0..n {
+                jacobian[i * (n * m) + i * n + j] = -state[j];
+            }
+        }
+        let mut value_features = vec![1.0];
+        for i in 0..n {
+            for j in i..n {
+                value_features.push(state[i] * state[j]);
+            }
+        }
+        Ok(crate::policy::PolicyEvaluation {
+            action,
+            jacobian,
+            value_features,
+        })
+    }
+}

@@ -25,6 +25,7 @@ use crate::approximator::{
     EvaluationFailure, HessianKind, QApproximator, QEvaluation, ValueEvaluation, check_parameters,
 };
 use crate::error::ParameterError;
+use crate::policy::{PolicyApproximator, PolicyEvaluation};
 use crate::projection::{PsdBlock, StepConstraints};
 
 /// An approximator seen through a tie map (module docs).
@@ -52,7 +53,42 @@ impl<A: QApproximator> TiedParameters<A> {
     /// `inner`, [`ParameterError::Rejected`] if a reduced index is unused or `inner`
     /// rejects the group means.
     pub fn new(mut inner: A, tie: Vec<usize>) -> Result<Self, ParameterError> {
-        let p = inner.num_parameters();
+        let current = inner.parameters().to_vec();
+        Self::build(tie, &current, |full| inner.set_parameters(full)).map(|t| t.with(inner))
+    }
+}
+
+/// The tie map's data of a [`TiedParameters`] before its approximator is attached.
+struct TieParts {
+    tie: Vec<usize>,
+    first: Vec<usize>,
+    reduced: Vec<f64>,
+    full: Vec<f64>,
+    identity: bool,
+}
+
+impl TieParts {
+    fn with<A>(self, inner: A) -> TiedParameters<A> {
+        TiedParameters {
+            inner,
+            tie: self.tie,
+            first: self.first,
+            reduced: self.reduced,
+            full: self.full,
+            identity: self.identity,
+        }
+    }
+}
+
+impl<A> TiedParameters<A> {
+    /// The group means of `current` under `tie`, set into the wrapped approximator by
+    /// `set`.
+    fn build(
+        tie: Vec<usize>,
+        current: &[f64],
+        set: impl FnOnce(&[f64]) -> Result<(), ParameterError>,
+    ) -> Result<TieParts, ParameterError> {
+        let p = current.len();
         if tie.len() != p {
             return Err(ParameterError::WrongLength {
                 expected: p,
@@ -63,7 +99,7 @@ impl<A: QApproximator> TiedParameters<A> {
         let mut first = vec![usize::MAX; r];
         let mut count = vec![0usize; r];
         let mut sum = vec![0.0; r];
-        for (i, (&j, &v)) in tie.iter().zip(inner.parameters()).enumerate() {
+        for (i, (&j, &v)) in tie.iter().zip(current).enumerate() {
             if first[j] == usize::MAX {
                 first[j] = i;
             }
@@ -77,10 +113,9 @@ impl<A: QApproximator> TiedParameters<A> {
         }
         let reduced: Vec<f64> = sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect();
         let full: Vec<f64> = tie.iter().map(|&j| reduced[j]).collect();
-        inner.set_parameters(&full)?;
+        set(&full)?;
         let identity = tie.iter().enumerate().all(|(i, &j)| i == j);
-        Ok(Self {
-            inner,
+        Ok(TieParts {
             tie,
             first,
             reduced,
@@ -88,7 +123,21 @@ impl<A: QApproximator> TiedParameters<A> {
             identity,
         })
     }
+}
 
+impl<A: PolicyApproximator> TiedParameters<A> {
+    /// Wraps the policy `inner` with the tie map `tie`, as [`TiedParameters::new`] does
+    /// a Q-function approximator.
+    ///
+    /// # Errors
+    /// As [`TiedParameters::new`].
+    pub fn new_policy(mut inner: A, tie: Vec<usize>) -> Result<Self, ParameterError> {
+        let current = inner.parameters().to_vec();
+        Self::build(tie, &current, |full| inner.set_parameters(full)).map(|t| t.with(inner))
+    }
+}
+
+impl<A: QApproximator> TiedParameters<A> {
     /// No tie: `phi = theta`.
     ///
     /// # Errors
@@ -97,7 +146,9 @@ impl<A: QApproximator> TiedParameters<A> {
         let p = inner.num_parameters();
         Self::new(inner, (0..p).collect())
     }
+}
 
+impl<A> TiedParameters<A> {
     /// The wrapped approximator.
     pub fn inner(&self) -> &A {
         &self.inner
@@ -128,12 +179,14 @@ impl<A: QApproximator> TiedParameters<A> {
         Ok(self.tie.iter().map(|&j| phi[j]).collect())
     }
 
-    /// Step constraints on the wrapped parameters, as constraints on `phi`.
+    /// Step constraints on the wrapped parameters, as constraints on `phi`. A group
+    /// whose members are all non-negative-constrained is one non-negative reduced
+    /// parameter.
     ///
     /// # Errors
     /// [`ParameterError::Rejected`] if a constrained parameter shares its group with
-    /// another parameter (its constraint would bind the whole group), or an index is
-    /// out of range.
+    /// another parameter that is not constrained the same way (its constraint would bind
+    /// the whole group), or an index is out of range.
     pub fn reduce_constraints(
         &self,
         constraints: &StepConstraints,
@@ -167,11 +220,25 @@ impl<A: QApproximator> TiedParameters<A> {
                 })
             })
             .collect::<Result<_, ParameterError>>()?;
-        let nonnegative = constraints
-            .nonnegative
-            .iter()
-            .map(|&i| map(i))
-            .collect::<Result<_, _>>()?;
+        let mut nonnegative_members = vec![0usize; self.reduced.len()];
+        for &i in &constraints.nonnegative {
+            let j = *self.tie.get(i).ok_or_else(|| {
+                ParameterError::Rejected(format!("constraint on parameter {i}: out of range"))
+            })?;
+            nonnegative_members[j] += 1;
+        }
+        let mut nonnegative = Vec::new();
+        for &i in &constraints.nonnegative {
+            let j = self.tie[i];
+            if nonnegative_members[j] != count[j] {
+                return Err(ParameterError::Rejected(format!(
+                    "non-negativity of parameter {i}, which is tied to unconstrained ones"
+                )));
+            }
+            if !nonnegative.contains(&j) {
+                nonnegative.push(j);
+            }
+        }
         Ok(StepConstraints {
             psd_blocks,
             nonnegative,
@@ -215,6 +282,72 @@ impl<A: QApproximator> TiedParameters<A> {
             }
         }
         out
+    }
+}
+
+impl<A: PolicyApproximator> PolicyApproximator for TiedParameters<A> {
+    fn num_parameters(&self) -> usize {
+        self.reduced.len()
+    }
+
+    fn state_dim(&self) -> usize {
+        self.inner.state_dim()
+    }
+
+    fn action_dim(&self) -> usize {
+        self.inner.action_dim()
+    }
+
+    fn num_value_features(&self) -> usize {
+        self.inner.num_value_features()
+    }
+
+    fn parameters(&self) -> &[f64] {
+        &self.reduced
+    }
+
+    fn set_parameters(&mut self, phi: &[f64]) -> Result<(), ParameterError> {
+        check_parameters(phi, self.reduced.len())?;
+        for (t, &j) in self.full.iter_mut().zip(&self.tie) {
+            *t = phi[j];
+        }
+        self.inner.set_parameters(&self.full)?;
+        self.reduced.copy_from_slice(phi);
+        Ok(())
+    }
+
+    fn discount(&self) -> f64 {
+        self.inner.discount()
+    }
+
+    fn action_lower_bounds(&self) -> &[f64] {
+        self.inner.action_lower_bounds()
+    }
+
+    fn action_upper_bounds(&self) -> &[f64] {
+        self.inner.action_upper_bounds()
+    }
+
+    fn evaluate_policy(&mut self, state: &[f64]) -> Result<PolicyEvaluation, EvaluationFailure> {
+        let mut e = self.inner.evaluate_policy(state)?;
+        if !self.identity {
+            let p = self.tie.len();
+            let m = e.action.len();
+            let mut j = Vec::with_capacity(m * self.reduced.len());
+            for row in 0..m.min(e.jacobian.len() / p.max(1)) {
+                j.extend(self.reduce_gradient(&e.jacobian[row * p..(row + 1) * p]));
+            }
+            e.jacobian = j;
+        }
+        Ok(e)
+    }
+
+    fn num_noise_features(&self) -> usize {
+        self.inner.num_noise_features()
+    }
+
+    fn noise_features(&self, state: &[f64], action: &[f64], next_state: &[f64], out: &mut [f64]) {
+        self.inner.noise_features(state, action, next_state, out);
     }
 }
 

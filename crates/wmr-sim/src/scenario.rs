@@ -302,10 +302,103 @@ pub enum HessianChoice {
     Paper,
 }
 
-/// Second-order LSTDQ settings.
+/// The learner of `rl-rnmpc learn` and of the study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum LearningMethod {
+    /// Second-order LSTD Q-learning (the paper's method).
+    #[default]
+    Lstdq,
+    /// The deterministic policy gradient with compatible features and an LSTD critic.
+    Dpg,
+}
+
+impl LearningMethod {
+    /// Both, in the order of reports.
+    pub const ALL: [LearningMethod; 2] = [LearningMethod::Lstdq, LearningMethod::Dpg];
+
+    /// `lstdq` or `dpg`.
+    pub fn name(self) -> &'static str {
+        match self {
+            LearningMethod::Lstdq => "lstdq",
+            LearningMethod::Dpg => "dpg",
+        }
+    }
+}
+
+/// Groups of `theta` that a learner treats as one parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterTies {
+    /// `M_ab = M_ba` (only `M`'s symmetric part enters the cost).
+    #[serde(default)]
+    pub symmetric_m: bool,
+    /// One `dbar` for every stage.
+    #[serde(default)]
+    pub shared_dbar: bool,
+    /// One `sigma` for every stage.
+    #[serde(default)]
+    pub shared_sigma: bool,
+}
+
+/// The policy-gradient learner's settings (`learning.method: Dpg`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DpgSpec {
+    /// Transitions per update.
+    pub batch_size: usize,
+    /// Step size `alpha` of the natural-gradient step `-alpha w` at the first update.
+    pub step_size: f64,
+    /// `alpha` is multiplied by this after every update.
+    pub step_size_decay: f64,
+    /// Standard deviations of the Gaussian exploration on `(v, omega)`.
+    pub exploration_std: [f64; 2],
+    /// The exploration is multiplied by this after every update.
+    pub exploration_decay: f64,
+    /// The ridge on the critic's `w`, relative to its largest diagonal entry (the
+    /// damping of the natural gradient).
+    pub damping: f64,
+    /// Trust region: the root mean square change of the action that a step predicts,
+    /// in the damped metric (`None`: no limit).
+    pub max_policy_change: Option<f64>,
+    /// `lambda` of the critic's LSTD(lambda), in `[0, 1]`.
+    pub trace_decay: f64,
+    /// Weight of earlier batches in the critic, in `[0, 1)`.
+    pub critic_memory: f64,
+    /// Harmonics of the lap's phase in the critic's value features.
+    pub harmonics: usize,
+    /// Groups of `theta` learned as one parameter.
+    pub ties: ParameterTies,
+}
+
+impl Default for DpgSpec {
+    fn default() -> Self {
+        Self {
+            batch_size: 2000,
+            step_size: 1.0,
+            step_size_decay: 1.0,
+            exploration_std: [0.05, 0.1],
+            exploration_decay: 1.0,
+            damping: 1e-3,
+            max_policy_change: Some(0.02),
+            trace_decay: 0.0,
+            critic_memory: 0.0,
+            harmonics: 8,
+            ties: ParameterTies {
+                symmetric_m: true,
+                shared_dbar: false,
+                shared_sigma: false,
+            },
+        }
+    }
+}
+
+/// Learning settings: second-order LSTDQ (the paper's) and the policy gradient.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LearningSpec {
+    /// The learner (default `Lstdq`).
+    #[serde(default)]
+    pub method: LearningMethod,
     /// Transitions in a run (the paper: 8000 = 25 laps).
     pub transitions: usize,
     /// Transitions per update (the paper: 100).
@@ -322,6 +415,13 @@ pub struct LearningSpec {
     /// when it is longer (`None`, the default when the field is absent: no limit).
     #[serde(default)]
     pub max_step_norm: Option<f64>,
+    /// LSTDQ with a value baseline `c' chi(s)` added to `Q` and `V` (weights solved
+    /// exactly at every update, `rl_lstdq::WithBaseline`): default false, the paper's.
+    #[serde(default)]
+    pub value_baseline: bool,
+    /// The policy-gradient learner (default: [`DpgSpec::default`]).
+    #[serde(default)]
+    pub dpg: DpgSpec,
 }
 
 /// Seeds of every random draw.
@@ -577,6 +677,32 @@ impl Scenario {
             positive("learning.max_step_norm", &[r])?;
         }
         non_negative("learning.exploration_std", &l.exploration_std)?;
+        let g = &l.dpg;
+        if g.batch_size == 0 {
+            return Err(invalid("learning.dpg.batch_size", "must be at least 1"));
+        }
+        positive("learning.dpg.step_size", &[g.step_size])?;
+        positive("learning.dpg.step_size_decay", &[g.step_size_decay])?;
+        non_negative("learning.dpg.exploration_std", &g.exploration_std)?;
+        positive("learning.dpg.exploration_decay", &[g.exploration_decay])?;
+        non_negative("learning.dpg.damping", &[g.damping])?;
+        if let Some(r) = g.max_policy_change {
+            positive("learning.dpg.max_policy_change", &[r])?;
+        }
+        non_negative("learning.dpg.trace_decay", &[g.trace_decay])?;
+        if g.trace_decay > 1.0 {
+            return Err(invalid(
+                "learning.dpg.trace_decay",
+                format!("must be in [0, 1], got {}", g.trace_decay),
+            ));
+        }
+        non_negative("learning.dpg.critic_memory", &[g.critic_memory])?;
+        if g.critic_memory >= 1.0 {
+            return Err(invalid(
+                "learning.dpg.critic_memory",
+                format!("must be in [0, 1), got {}", g.critic_memory),
+            ));
+        }
 
         let e = &self.evaluation;
         if e.seeds < 2 {
