@@ -180,6 +180,51 @@ impl Evaluation {
         ))
     }
 
+    /// Adds the pooled candidate `name` of the candidates `members` (e.g. the thetas one
+    /// learner learned on several seeds): on each evaluation seed, the mean over the
+    /// members of their mean lap cost (counts summed), so that its paired change is the
+    /// learner's average effect with an interval over the evaluation seeds. Nothing is
+    /// added when a member is missing.
+    pub fn add_pooled(&mut self, name: &str, members: &[String]) {
+        let found: Vec<&CandidateOutcome> = members.iter().filter_map(|m| self.get(m)).collect();
+        if found.is_empty() || found.len() != members.len() {
+            return;
+        }
+        let k = found.len() as f64;
+        let seeds = (0..self.seeds.len())
+            .map(|i| {
+                let of = |f: &dyn Fn(&SeedOutcome) -> f64| {
+                    found.iter().map(|c| f(&c.seeds[i])).sum::<f64>() / k
+                };
+                let sum = |f: &dyn Fn(&SeedOutcome) -> usize| {
+                    found.iter().map(|c| f(&c.seeds[i])).sum::<usize>()
+                };
+                SeedOutcome {
+                    seed: self.seeds[i],
+                    lap_costs: Vec::new(),
+                    mean_cost: of(&|o| o.mean_cost),
+                    violating_steps: sum(&|o| o.violating_steps),
+                    max_violation: found
+                        .iter()
+                        .map(|c| c.seeds[i].max_violation)
+                        .fold(f64::NEG_INFINITY, f64::max),
+                    failed_solves: sum(&|o| o.failed_solves),
+                    fallback_steps: sum(&|o| o.fallback_steps),
+                    median_step_time: of(&|o| o.median_step_time),
+                }
+            })
+            .collect();
+        let first = &found[0].candidate;
+        self.candidates.push(CandidateOutcome {
+            candidate: Candidate {
+                name: name.to_string(),
+                scheme: first.scheme,
+                theta: Vec::new(),
+            },
+            seeds,
+        });
+    }
+
     /// The best candidate among `names` (by mean paired change against `reference`)
     /// with at most `max_violating_steps` violating steps in all, if any.
     pub fn best_of<'a>(
@@ -227,32 +272,35 @@ impl Evaluation {
         s
     }
 
-    /// `candidate,mean_cost,change,change_lower,change_upper,change_percent,change_std,
-    /// seeds,violating_steps,failed_solves,fallback_steps` rows against `reference`.
-    pub fn summary_csv(&self, reference: &str) -> String {
+    /// `candidate,reference,mean_cost,change,change_lower,change_upper,change_percent,
+    /// change_std,seeds,violating_steps,failed_solves,fallback_steps` rows: every
+    /// candidate against each of `references` (that the evaluation holds).
+    pub fn summary_csv(&self, references: &[&str]) -> String {
         let mut s = String::from(
-            "candidate,mean_cost,change,change_lower,change_upper,change_percent,change_std,\
-             seeds,violating_steps,failed_solves,fallback_steps\n",
+            "candidate,reference,mean_cost,change,change_lower,change_upper,change_percent,\
+             change_std,seeds,violating_steps,failed_solves,fallback_steps\n",
         );
-        for c in &self.candidates {
-            let ch = self
-                .change(&c.candidate.name, reference)
-                .unwrap_or_else(|| PairedChange::of(&[], &[], CONFIDENCE));
-            let _ = writeln!(
-                s,
-                "{},{},{},{},{},{},{},{},{},{},{}",
-                c.candidate.name,
-                c.mean_cost(),
-                ch.mean,
-                ch.lower(),
-                ch.upper(),
-                ch.percent(),
-                ch.std,
-                ch.n,
-                c.violating_steps(),
-                c.failed_solves(),
-                c.fallback_steps()
-            );
+        for &reference in references {
+            for c in &self.candidates {
+                let Some(ch) = self.change(&c.candidate.name, reference) else {
+                    continue;
+                };
+                let _ = writeln!(
+                    s,
+                    "{},{reference},{},{},{},{},{},{},{},{},{},{}",
+                    c.candidate.name,
+                    c.mean_cost(),
+                    ch.mean,
+                    ch.lower(),
+                    ch.upper(),
+                    ch.percent(),
+                    ch.std,
+                    ch.n,
+                    c.violating_steps(),
+                    c.failed_solves(),
+                    c.fallback_steps()
+                );
+            }
         }
         s
     }
@@ -547,7 +595,7 @@ pub fn evaluate_cli(options: &EvaluateCliOptions) -> Result<String, AppError> {
         })?;
         for (file, text) in [
             ("evaluation_seeds.csv", evaluation.seeds_csv()),
-            ("evaluation.csv", evaluation.summary_csv("rnmpc")),
+            ("evaluation.csv", evaluation.summary_csv(&["rnmpc", "nmpc"])),
         ] {
             let path = dir.join(file);
             std::fs::write(&path, text).map_err(|source| AppError::Write {

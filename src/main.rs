@@ -223,6 +223,25 @@ enum Command {
         /// Trust region of the learner's step (default: the scenario's).
         #[arg(long)]
         max_step: Option<f64>,
+        /// The learners (comma-separated; default: lstdq,dpg).
+        #[arg(long, value_enum, value_delimiter = ',')]
+        methods: Option<Vec<MethodArg>>,
+        /// Number of held-out evaluation seeds (default: the scenario's, 5; 2 with
+        /// --quick).
+        #[arg(long)]
+        eval_seeds: Option<usize>,
+        /// The first evaluation seed (default: the scenario's, 1).
+        #[arg(long)]
+        first_eval_seed: Option<u64>,
+        /// Laps of every evaluation closed loop (default: the scenario's; 2 with --quick).
+        #[arg(long)]
+        eval_laps: Option<usize>,
+        /// Skip the held-out evaluation.
+        #[arg(long)]
+        no_evaluation: bool,
+        /// Skip the yardstick (uniform sigma, Lambda scales) in the evaluation.
+        #[arg(long)]
+        no_sweep: bool,
         /// Worker threads (default: one per core).
         #[arg(long)]
         jobs: Option<usize>,
@@ -399,6 +418,12 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             hessian,
             alpha,
             max_step,
+            methods,
+            eval_seeds,
+            first_eval_seed,
+            eval_laps,
+            no_evaluation,
+            no_sweep,
             jobs,
             quick,
         } => study_cli(&StudyCliOptions {
@@ -414,6 +439,12 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             }),
             step_size: alpha,
             max_step_norm: max_step,
+            methods: methods.map(|v| v.into_iter().map(Into::into).collect()),
+            eval_seeds,
+            first_eval_seed,
+            eval_laps,
+            no_evaluation,
+            no_sweep,
             jobs,
             quick,
             progress: true,

@@ -21,7 +21,6 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Mutex;
 use std::time::Instant;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -31,47 +30,62 @@ use rnmpc_ocp::ocp::Scheme;
 use wmr_sim::Scenario;
 use wmr_sim::closed_loop::StepRecord;
 use wmr_sim::laps::LapSummary;
-use wmr_sim::scenario::ThetaSpec;
+use wmr_sim::scenario::LearningMethod;
 
 use crate::AppError;
 use crate::closed_loop::{Prediction, run_scheme_observed};
 use crate::closed_loop_cli::percentile;
+use crate::evaluate::{Candidate, Evaluation, EvaluationOptions, evaluate, sweep_candidates};
 use crate::learn::{
     LearningConfig, learning_csv_header, learning_csv_row, run_learning, theta_ron,
 };
 use crate::mpc::{build_ocp, closed_loop_settings};
+use crate::policy_gradient::{DpgConfig, as_update_report, run_dpg};
 
-/// The four closed loops of a seed.
+/// The closed loops of a learning seed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum RunKind {
     /// The nominal NMPC.
     Nominal,
     /// The robust NMPC at the scenario's theta.
     Robust,
-    /// The robust NMPC learning on-line.
-    Learning,
-    /// The robust NMPC at the learned theta, frozen.
-    Learned,
+    /// The robust NMPC learning on-line with this learner.
+    Learning(LearningMethod),
 }
 
 impl RunKind {
-    /// All four, in the order of the report.
-    pub const ALL: [RunKind; 4] = [
-        RunKind::Nominal,
-        RunKind::Robust,
-        RunKind::Learning,
-        RunKind::Learned,
-    ];
-
-    /// The name used in files and plots.
+    /// The name used in files and plots: `nmpc`, `rnmpc`, `rl-rnmpc` (LSTDQ, the
+    /// paper's RL-RNMPC) and `rl-dpg`.
     pub fn name(self) -> &'static str {
         match self {
             RunKind::Nominal => "nmpc",
             RunKind::Robust => "rnmpc",
-            RunKind::Learning => "rl-rnmpc",
-            RunKind::Learned => "rl-rnmpc-frozen",
+            RunKind::Learning(LearningMethod::Lstdq) => "rl-rnmpc",
+            RunKind::Learning(LearningMethod::Dpg) => "rl-dpg",
         }
     }
+}
+
+/// The evaluation's name of a learner's thetas pooled over the learning seeds
+/// ([`Evaluation::add_pooled`]): `lstdq@all`.
+pub fn pooled_name(method: LearningMethod) -> String {
+    format!("{}@all", method.name())
+}
+
+/// The evaluation's name of the theta learned by `method` on `seed`: `lstdq@S`.
+pub fn learned_name(method: LearningMethod, seed: u64) -> String {
+    format!("{}@{seed}", method.name())
+}
+
+/// The held-out evaluation of a study.
+#[derive(Debug, Clone)]
+pub struct EvaluationPlan {
+    /// The evaluation seeds (disjoint from the learning seeds).
+    pub seeds: Vec<u64>,
+    /// Laps of every evaluation closed loop.
+    pub laps: usize,
+    /// Also the yardstick ([`crate::evaluate::sweep_candidates`]).
+    pub sweep: bool,
 }
 
 /// Options of a study.
@@ -79,12 +93,18 @@ impl RunKind {
 pub struct StudyOptions {
     /// The scenario (its seed is replaced by each of `seeds`).
     pub scenario: Scenario,
-    /// Laps of every closed loop.
+    /// Laps of every closed loop on a learning seed.
     pub laps: usize,
-    /// The learner's settings (its `transitions` is the learning run's length).
+    /// The LSTDQ learner's settings (its `transitions` is the learning run's length).
     pub learning: LearningConfig,
-    /// One study per seed.
+    /// The policy-gradient learner's settings (the same `transitions`).
+    pub dpg: DpgConfig,
+    /// The learners to run, in the order of the report.
+    pub methods: Vec<LearningMethod>,
+    /// One study per learning seed.
     pub seeds: Vec<u64>,
+    /// The evaluation of the learned thetas on held-out seeds (`None`: none).
+    pub evaluation: Option<EvaluationPlan>,
     /// Worker threads (`None`: rayon's default, one per core).
     pub jobs: Option<usize>,
     /// Progress bars on stderr (hidden anyway when stderr is not a terminal).
@@ -132,24 +152,41 @@ pub struct SolveCounts {
     pub dropped: usize,
 }
 
-/// The study of one seed.
+/// What one learner produced on one seed.
+#[derive(Debug, Clone)]
+pub struct LearnerOutcome {
+    /// The learner.
+    pub method: LearningMethod,
+    /// Its update reports (canonical order; for the policy gradient in the columns of
+    /// LSTDQ's, [`crate::policy_gradient::as_update_report`]).
+    pub updates: Vec<UpdateReport>,
+    /// The learned theta (canonical order).
+    pub theta: Vec<f64>,
+}
+
+/// The study of one learning seed.
 #[derive(Debug, Clone)]
 pub struct SeedStudy {
     /// The seed.
     pub seed: u64,
-    /// The four runs, in [`RunKind::ALL`] order.
+    /// The runs: `nmpc`, `rnmpc`, then one learning run per method.
     pub runs: Vec<RunData>,
-    /// The learner's update reports.
-    pub updates: Vec<UpdateReport>,
-    /// The learned theta (canonical order).
-    pub learned_theta: Vec<f64>,
+    /// One per method, in the order of [`StudyOptions::methods`].
+    pub learners: Vec<LearnerOutcome>,
 }
 
 /// The whole study.
 #[derive(Debug, Clone)]
 pub struct Study {
-    /// One per seed, in the order of [`StudyOptions::seeds`].
+    /// One per learning seed, in the order of [`StudyOptions::seeds`].
     pub seeds: Vec<SeedStudy>,
+    /// The held-out evaluation (candidates `nmpc`, `rnmpc`, `METHOD@SEED` for every
+    /// learned theta, then the yardstick).
+    pub evaluation: Option<Evaluation>,
+    /// Wall time of the learning phase [s].
+    pub learning_time: f64,
+    /// Wall time of the evaluation phase [s].
+    pub evaluation_time: f64,
     /// Wall time of the whole study [s].
     pub wall_time: f64,
 }
@@ -217,43 +254,78 @@ fn closed_loop_job(
     })
 }
 
-struct LearningOutcome {
-    run: RunData,
-    updates: Vec<UpdateReport>,
-    theta: Vec<f64>,
-}
-
 fn learning_job(
     scenario: &Scenario,
-    config: &LearningConfig,
+    method: LearningMethod,
+    options: &StudyOptions,
     bar: &ProgressBar,
-) -> Result<LearningOutcome, AppError> {
+) -> Result<(RunData, LearnerOutcome), AppError> {
     let clock = Instant::now();
-    let r = run_learning(scenario, config, &mut |_| Ok(()), &mut |_| bar.inc(1))?;
+    let kind = RunKind::Learning(method);
+    let (run, updates, theta) = match method {
+        LearningMethod::Lstdq => {
+            let r = run_learning(scenario, &options.learning, &mut |_| Ok(()), &mut |_| {
+                bar.inc(1)
+            })?;
+            let steps = r.steps.len();
+            let run = RunData {
+                kind,
+                seed: scenario.seeds.base,
+                steps: r.steps,
+                laps: r.laps,
+                step_times: r.step_times,
+                iterations: vec![0; steps],
+                solved: r.policy_ok,
+                solves: SolveCounts {
+                    policy: r.policy_solves,
+                    policy_failed: r.policy_failed_solves,
+                    q: r.q_solves,
+                    q_failed: r.q_failed_solves,
+                    dropped: r.dropped,
+                },
+                predictions: Vec::new(),
+                wall_time: 0.0,
+            };
+            (run, r.updates, r.theta)
+        }
+        LearningMethod::Dpg => {
+            let r = run_dpg(scenario, &options.dpg, &mut |_| Ok(()), &mut |_| bar.inc(1))?;
+            let steps = r.steps.len();
+            let run = RunData {
+                kind,
+                seed: scenario.seeds.base,
+                steps: r.steps,
+                laps: r.laps,
+                step_times: r.step_times,
+                iterations: vec![0; steps],
+                solved: r.policy_ok,
+                solves: SolveCounts {
+                    policy: r.policy_solves,
+                    policy_failed: r.policy_failed_solves,
+                    q: 0,
+                    q_failed: 0,
+                    dropped: r.dropped,
+                },
+                predictions: Vec::new(),
+                wall_time: 0.0,
+            };
+            let updates = r.updates.iter().map(as_update_report).collect();
+            (run, updates, r.theta)
+        }
+    };
     bar.finish();
-    let steps = r.steps.len();
-    Ok(LearningOutcome {
-        run: RunData {
-            kind: RunKind::Learning,
-            seed: scenario.seeds.base,
-            steps: r.steps,
-            laps: r.laps,
-            step_times: r.step_times,
-            iterations: vec![0; steps],
-            solved: r.policy_ok,
-            solves: SolveCounts {
-                policy: r.policy_solves,
-                policy_failed: r.policy_failed_solves,
-                q: r.q_solves,
-                q_failed: r.q_failed_solves,
-                dropped: r.dropped,
-            },
-            predictions: Vec::new(),
-            wall_time: clock.elapsed().as_secs_f64(),
+    let run = RunData {
+        wall_time: clock.elapsed().as_secs_f64(),
+        ..run
+    };
+    Ok((
+        run,
+        LearnerOutcome {
+            method,
+            updates,
+            theta,
         },
-        updates: r.updates,
-        theta: r.theta,
-    })
+    ))
 }
 
 /// Runs the study.
@@ -268,6 +340,16 @@ pub fn run_study(options: &StudyOptions) -> Result<Study, AppError> {
             reason: "needs at least one lap and one seed".into(),
         });
     }
+    if let Some(plan) = &options.evaluation
+        && let Some(s) = plan.seeds.iter().find(|s| options.seeds.contains(s))
+    {
+        return Err(AppError::Argument {
+            argument: "--first-eval-seed".into(),
+            reason: format!(
+                "evaluation seed {s} is also a learning seed: held-out seeds must be disjoint"
+            ),
+        });
+    }
     let clock = Instant::now();
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = options.jobs {
@@ -277,7 +359,13 @@ pub fn run_study(options: &StudyOptions) -> Result<Study, AppError> {
         argument: "--jobs".into(),
         reason: e.to_string(),
     })?;
-    let steps = options.laps * options.scenario.reference.lap_steps;
+    let steps = options
+        .laps
+        .checked_mul(options.scenario.reference.lap_steps)
+        .ok_or_else(|| AppError::Argument {
+            argument: "--laps".into(),
+            reason: format!("{} laps overflow the step count", options.laps),
+        })?;
     let keep = prediction_steps(&options.scenario);
     let target = if options.progress {
         ProgressDrawTarget::stderr()
@@ -296,102 +384,125 @@ pub fn run_study(options: &StudyOptions) -> Result<Study, AppError> {
         b.set_prefix(format!("seed {seed} {name}"));
         b
     };
-    // Jobs: per seed, the learning run followed by its frozen evaluation (the longest
-    // chain, started first), the nominal and the robust closed loop.
-    #[derive(Clone, Copy)]
-    enum Job {
-        Learn(usize),
-        Loop(usize, RunKind),
-    }
-    let mut jobs = Vec::new();
-    for i in 0..options.seeds.len() {
-        jobs.push(Job::Learn(i));
-    }
-    for i in 0..options.seeds.len() {
-        jobs.push(Job::Loop(i, RunKind::Robust));
-        jobs.push(Job::Loop(i, RunKind::Nominal));
+    // Jobs: per seed, the learning runs (the longest, started first), then the robust
+    // and the nominal closed loop.
+    let mut kinds: Vec<RunKind> = options
+        .methods
+        .iter()
+        .map(|&m| RunKind::Learning(m))
+        .collect();
+    kinds.extend([RunKind::Robust, RunKind::Nominal]);
+    let mut jobs: Vec<(usize, RunKind)> = Vec::new();
+    for &kind in &kinds {
+        for i in 0..options.seeds.len() {
+            jobs.push((i, kind));
+        }
     }
     let scenario_of = |i: usize| {
         let mut s = options.scenario.clone();
         s.seeds.base = options.seeds[i];
         s
     };
-    let mut learning_bars = Vec::new();
-    let mut frozen_bars = Vec::new();
-    for &seed in &options.seeds {
-        learning_bars.push(new_bar(seed, "rl-rnmpc", options.learning.transitions));
-        frozen_bars.push(new_bar(seed, "rl-rnmpc-frozen", steps));
-    }
-    let mut loop_bars = Vec::new();
-    for &seed in &options.seeds {
-        loop_bars.push([new_bar(seed, "rnmpc", steps), new_bar(seed, "nmpc", steps)]);
-    }
-    let learned: Mutex<Vec<Option<(LearningOutcome, RunData)>>> =
-        Mutex::new((0..options.seeds.len()).map(|_| None).collect());
-    let loops: Mutex<Vec<[Option<RunData>; 2]>> =
-        Mutex::new((0..options.seeds.len()).map(|_| [None, None]).collect());
-    pool.install(|| {
+    let job_bars: Vec<ProgressBar> = jobs
+        .iter()
+        .map(|&(i, kind)| {
+            let len = match kind {
+                RunKind::Learning(_) => options.learning.transitions,
+                _ => steps,
+            };
+            new_bar(options.seeds[i], kind.name(), len)
+        })
+        .collect();
+    type JobResult = (RunData, Option<LearnerOutcome>);
+    let results: Vec<Result<JobResult, AppError>> = pool.install(|| {
         jobs.par_iter()
+            .zip(&job_bars)
             .with_max_len(1)
-            .try_for_each(|job| -> Result<(), AppError> {
-                match *job {
-                    Job::Learn(i) => {
-                        let scenario = scenario_of(i);
-                        let outcome =
-                            learning_job(&scenario, &options.learning, &learning_bars[i])?;
-                        let mut frozen = scenario.clone();
-                        frozen.theta = ThetaSpec::from_canonical(scenario.horizon, &outcome.theta)?;
-                        let eval = closed_loop_job(
-                            &frozen,
-                            RunKind::Learned,
-                            steps,
-                            &keep,
-                            &frozen_bars[i],
-                        )?;
-                        if let Ok(mut l) = learned.lock() {
-                            l[i] = Some((outcome, eval));
-                        }
+            .map(|(&(i, kind), bar)| -> Result<JobResult, AppError> {
+                let scenario = scenario_of(i);
+                match kind {
+                    RunKind::Learning(method) => {
+                        let (run, learner) = learning_job(&scenario, method, options, bar)?;
+                        Ok((run, Some(learner)))
                     }
-                    Job::Loop(i, kind) => {
-                        let slot = usize::from(kind == RunKind::Nominal);
-                        let r = closed_loop_job(
-                            &scenario_of(i),
-                            kind,
-                            steps,
-                            &keep,
-                            &loop_bars[i][slot],
-                        )?;
-                        if let Ok(mut l) = loops.lock() {
-                            l[i][slot] = Some(r);
-                        }
+                    _ => Ok((closed_loop_job(&scenario, kind, steps, &keep, bar)?, None)),
+                }
+            })
+            .collect()
+    });
+    let mut seeds: Vec<SeedStudy> = options
+        .seeds
+        .iter()
+        .map(|&seed| SeedStudy {
+            seed,
+            runs: Vec::new(),
+            learners: Vec::new(),
+        })
+        .collect();
+    let mut learning_runs: Vec<Vec<RunData>> = vec![Vec::new(); options.seeds.len()];
+    for (&(i, _), r) in jobs.iter().zip(results) {
+        let (run, learner) = r?;
+        match learner {
+            Some(l) => {
+                learning_runs[i].push(run);
+                seeds[i].learners.push(l);
+            }
+            None => seeds[i].runs.push(run),
+        }
+    }
+    for (s, learning) in seeds.iter_mut().zip(learning_runs) {
+        // nmpc, rnmpc, then the learners in the order of the methods.
+        s.runs
+            .sort_by_key(|r| usize::from(r.kind == RunKind::Robust));
+        s.runs.extend(learning);
+    }
+    let learning_time = clock.elapsed().as_secs_f64();
+    let evaluation = match &options.evaluation {
+        Some(plan) => {
+            let eval_clock = Instant::now();
+            let sc = &options.scenario;
+            let mut candidates = vec![Candidate::nominal(sc), Candidate::unlearned(sc)];
+            for &m in &options.methods {
+                for s in &seeds {
+                    if let Some(l) = s.learners.iter().find(|l| l.method == m) {
+                        candidates
+                            .push(Candidate::robust(learned_name(m, s.seed), l.theta.clone()));
                     }
                 }
-                Ok(())
-            })
-    })?;
-    let learned = learned.into_inner().unwrap_or_default();
-    let loops = loops.into_inner().unwrap_or_default();
-    let mut seeds = Vec::new();
-    for ((i, l), [robust, nominal]) in learned.into_iter().enumerate().zip(loops) {
-        let missing = || AppError::Argument {
-            argument: "study".into(),
-            reason: format!("a run of seed {} did not finish", options.seeds[i]),
-        };
-        let (outcome, eval) = l.ok_or_else(missing)?;
-        seeds.push(SeedStudy {
-            seed: options.seeds[i],
-            runs: vec![
-                nominal.ok_or_else(missing)?,
-                robust.ok_or_else(missing)?,
-                outcome.run,
-                eval,
-            ],
-            updates: outcome.updates,
-            learned_theta: outcome.theta,
-        });
-    }
+            }
+            if plan.sweep {
+                candidates.extend(sweep_candidates(sc));
+            }
+            let mut e = evaluate(
+                sc,
+                &candidates,
+                &EvaluationOptions {
+                    seeds: plan.seeds.clone(),
+                    laps: plan.laps,
+                    jobs: options.jobs,
+                    progress: options.progress,
+                },
+            )?;
+            if seeds.len() > 1 {
+                for &m in &options.methods {
+                    let members: Vec<String> =
+                        seeds.iter().map(|s| learned_name(m, s.seed)).collect();
+                    e.add_pooled(&pooled_name(m), &members);
+                }
+            }
+            Some((e, eval_clock.elapsed().as_secs_f64()))
+        }
+        None => None,
+    };
+    let (evaluation, evaluation_time) = match evaluation {
+        Some((e, t)) => (Some(e), t),
+        None => (None, 0.0),
+    };
     Ok(Study {
         seeds,
+        evaluation,
+        learning_time,
+        evaluation_time,
         wall_time: clock.elapsed().as_secs_f64(),
     })
 }
@@ -408,13 +519,17 @@ fn write(path: &Path, text: &str) -> Result<(), AppError> {
 /// * `steps.csv`: `seed,run,step,lap,px,py,psi,v,omega,d1,d2,cost,worst_h,step_time_s,
 ///   iterations,solved`;
 /// * `laps.csv`: `seed,run,lap,cost,violation_steps,max_violation,min_clearance`;
-/// * `updates.csv`: `seed` and the columns of the learner's `learning.csv`;
+/// * `updates.csv`: `seed`, `method` and the columns of the learner's `learning.csv`;
 /// * `predictions.csv`: `seed,run,step,stage,px,py,s_xx,s_xy,s_yy,r2`;
 /// * `solver.csv`: one row per run: solves, failures, fallback steps, step-time
 ///   percentiles [ms], iteration percentiles, wall time [s];
 /// * `reference.csv` (one lap of the figure-eight), `obstacles.csv` (`cx,cy,ax,ay`),
 ///   `theta.csv` (`index,name,initial`);
-/// * `theta_learned_<seed>.ron`.
+/// * `theta_learned_<method>_<seed>.ron`;
+/// * with an evaluation, `evaluation_seeds.csv` (every candidate on every evaluation
+///   seed) and `evaluation.csv` (per candidate, the paired change against `rnmpc` and
+///   against `nmpc` with its 95 % interval), [`Evaluation::seeds_csv`],
+///   [`Evaluation::summary_csv`].
 ///
 /// # Errors
 /// [`AppError::Write`] when a file cannot be written.
@@ -434,7 +549,7 @@ pub fn write_data(study: &Study, scenario: &Scenario, dir: &Path) -> Result<(), 
          time_median_ms,time_p90_ms,time_max_ms,iter_median,iter_p90,iter_max,wall_s\n",
     );
     let layout = build_ocp(scenario, Scheme::Robust)?.layout().theta;
-    let mut updates = format!("seed,{}", learning_csv_header(&layout));
+    let mut updates = format!("seed,method,{}", learning_csv_header(&layout));
     for s in &study.seeds {
         for r in &s.runs {
             let name = r.kind.name();
@@ -509,17 +624,27 @@ pub fn write_data(study: &Study, scenario: &Scenario, dir: &Path) -> Result<(), 
                 r.wall_time,
             );
         }
-        for u in &s.updates {
-            let _ = write!(
-                updates,
-                "{},{}",
-                s.seed,
-                learning_csv_row(u.update_index, u)
-            );
+        for l in &s.learners {
+            for u in &l.updates {
+                let _ = write!(
+                    updates,
+                    "{},{},{}",
+                    s.seed,
+                    l.method.name(),
+                    learning_csv_row(u.update_index, u)
+                );
+            }
+            write(
+                &dir.join(format!("theta_learned_{}_{}.ron", l.method.name(), s.seed)),
+                &theta_ron(scenario.horizon, &l.theta)?,
+            )?;
         }
+    }
+    if let Some(e) = &study.evaluation {
+        write(&dir.join("evaluation_seeds.csv"), &e.seeds_csv())?;
         write(
-            &dir.join(format!("theta_learned_{}.ron", s.seed)),
-            &theta_ron(scenario.horizon, &s.learned_theta)?,
+            &dir.join("evaluation.csv"),
+            &e.summary_csv(&["rnmpc", "nmpc"]),
         )?;
     }
     write(&dir.join("steps.csv"), &steps)?;
@@ -573,6 +698,18 @@ pub struct StudyCliOptions {
     pub step_size: Option<f64>,
     /// Trust-region override.
     pub max_step_norm: Option<f64>,
+    /// The learners (default: both, LSTDQ first).
+    pub methods: Option<Vec<LearningMethod>>,
+    /// Number of evaluation seeds (default: the scenario's; 2 with `quick`).
+    pub eval_seeds: Option<usize>,
+    /// The first evaluation seed (default: the scenario's).
+    pub first_eval_seed: Option<u64>,
+    /// Laps of the evaluation's closed loops (default: the scenario's; 2 with `quick`).
+    pub eval_laps: Option<usize>,
+    /// No held-out evaluation.
+    pub no_evaluation: bool,
+    /// No yardstick in the evaluation.
+    pub no_sweep: bool,
     /// Worker threads.
     pub jobs: Option<usize>,
     /// The small-but-real version: 2 laps.
@@ -623,9 +760,53 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
     if let Some(r) = options.max_step_norm {
         learning.max_step_norm = Some(r);
     }
-    learning.transitions = options
-        .transitions
-        .unwrap_or(laps * scenario.reference.lap_steps);
+    let lap_steps = laps
+        .checked_mul(scenario.reference.lap_steps)
+        .ok_or_else(|| AppError::Argument {
+            argument: "--laps".into(),
+            reason: format!("{laps} laps overflow the step count"),
+        })?;
+    learning.transitions = options.transitions.unwrap_or(lap_steps);
+    if learning.transitions < scenario.learning.batch_size {
+        return Err(AppError::Argument {
+            argument: "--transitions".into(),
+            reason: format!(
+                "{} transitions make no LSTDQ update (a batch is {})",
+                learning.transitions, scenario.learning.batch_size
+            ),
+        });
+    }
+    let mut dpg = DpgConfig::from_scenario(&scenario);
+    dpg.transitions = learning.transitions;
+    let methods = options
+        .methods
+        .clone()
+        .unwrap_or_else(|| LearningMethod::ALL.to_vec());
+    if methods.is_empty() {
+        return Err(AppError::Argument {
+            argument: "--methods".into(),
+            reason: "name at least one learner".into(),
+        });
+    }
+    if methods.contains(&LearningMethod::Dpg) && dpg.transitions < dpg.settings.batch_size {
+        // A short run (e.g. --quick) updates at least once.
+        dpg.settings.batch_size = dpg.transitions.max(1);
+    }
+    let evaluation = if options.no_evaluation {
+        None
+    } else {
+        let (seeds, eval_laps) = crate::evaluate::seeds_and_laps(
+            &scenario,
+            options.eval_seeds.or(options.quick.then_some(2)),
+            options.first_eval_seed,
+            options.eval_laps.or(options.quick.then_some(2)),
+        )?;
+        Some(EvaluationPlan {
+            seeds,
+            laps: eval_laps,
+            sweep: !options.no_sweep,
+        })
+    };
     let base = scenario.seeds.base;
     let seeds: Vec<u64> = (0..options.seeds as u64)
         .map(|i| base.wrapping_add(i))
@@ -634,7 +815,10 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
         scenario: scenario.clone(),
         laps,
         learning: learning.clone(),
+        dpg,
+        methods: methods.clone(),
         seeds,
+        evaluation,
         jobs: options.jobs,
         progress: options.progress,
     };
@@ -670,6 +854,46 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
         options.jobs.unwrap_or_else(rayon::current_num_threads)
     );
     let _ = writeln!(meta, "wall_time_s={}", study.wall_time);
+    let _ = writeln!(meta, "learning_time_s={}", study.learning_time);
+    let _ = writeln!(meta, "evaluation_time_s={}", study.evaluation_time);
+    let _ = writeln!(
+        meta,
+        "methods={}",
+        methods
+            .iter()
+            .map(|m| m.name())
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    let _ = writeln!(meta, "default_method={}", scenario.learning.method.name());
+    let g = &scenario.learning.dpg;
+    let _ = writeln!(
+        meta,
+        "dpg=batch {}, step size {}, exploration ({}, {}), damping {}, trust region {:?}, lambda {}, ties {:?}",
+        study_options.dpg.settings.batch_size,
+        g.step_size,
+        g.exploration_std[0],
+        g.exploration_std[1],
+        g.damping,
+        g.max_policy_change,
+        g.trace_decay,
+        g.ties
+    );
+    let _ = writeln!(meta, "value_baseline={}", scenario.learning.value_baseline);
+    if let Some(e) = &study.evaluation {
+        let _ = writeln!(
+            meta,
+            "eval_seeds={}",
+            e.seeds
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        let _ = writeln!(meta, "eval_laps={}", e.laps);
+    }
+    let _ = writeln!(meta, "mean_d1={}", scenario.noise.mean_d1);
+    let _ = writeln!(meta, "mean_d2={}", scenario.noise.mean_d2);
     let _ = writeln!(meta, "std_d1={}", scenario.noise.std_d1);
     let _ = writeln!(meta, "std_d2={}", scenario.noise.std_d2);
     let _ = writeln!(meta, "margin={:?}", scenario.robust.margin);
@@ -686,7 +910,17 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
     );
     for s in &study.seeds {
         for r in &s.runs {
-            let mean = r.laps.iter().map(|l| l.cost).sum::<f64>() / r.laps.len().max(1) as f64;
+            if r.laps.is_empty() {
+                let _ = writeln!(
+                    text,
+                    "{:>4} {:<16} {:>8} (no complete lap)",
+                    s.seed,
+                    r.kind.name(),
+                    "–"
+                );
+                continue;
+            }
+            let mean = r.laps.iter().map(|l| l.cost).sum::<f64>() / r.laps.len() as f64;
             let viol: usize = r.laps.iter().map(|l| l.violation_steps).sum();
             let _ = writeln!(
                 text,
@@ -698,6 +932,10 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
                 r.solves.policy_failed
             );
         }
+    }
+    if let Some(e) = &study.evaluation {
+        text.push_str("\nheld-out evaluation:\n");
+        text.push_str(&e.table("rnmpc"));
     }
     Ok(text)
 }

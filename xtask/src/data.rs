@@ -99,10 +99,23 @@ pub struct StudyData {
     pub meta: BTreeMap<String, String>,
     /// The seeds, in order.
     pub seeds: Vec<String>,
+    /// `evaluation.csv`, when the study had a held-out evaluation.
+    pub evaluation: Option<Table>,
 }
 
-/// The runs of a seed, in the order of the report.
-pub const RUNS: [&str; 4] = ["nmpc", "rnmpc", "rl-rnmpc", "rl-rnmpc-frozen"];
+/// The runs a learning seed can have, in the order of the report: the nominal and the
+/// unlearned robust NMPC, and the learning runs of LSTDQ (`rl-rnmpc`, the paper's
+/// RL-RNMPC) and of the policy gradient (`rl-dpg`).
+pub const RUNS: [&str; 4] = ["nmpc", "rnmpc", "rl-rnmpc", "rl-dpg"];
+
+/// The learning run of a learner (`lstdq`, `dpg`).
+pub fn learning_run(method: &str) -> &'static str {
+    if method == "dpg" {
+        "rl-dpg"
+    } else {
+        "rl-rnmpc"
+    }
+}
 
 impl StudyData {
     /// Reads the folder `dir`.
@@ -129,9 +142,51 @@ impl StudyData {
             reference: t("reference.csv")?,
             obstacles: t("obstacles.csv")?,
             theta: t("theta.csv")?,
+            evaluation: Table::read(&dir.join("evaluation.csv")).ok(),
             meta,
             seeds,
         })
+    }
+
+    /// The runs of [`RUNS`] that the data hold.
+    pub fn runs(&self) -> Vec<&'static str> {
+        let Ok(c) = self.laps.column("run") else {
+            return Vec::new();
+        };
+        RUNS.into_iter()
+            .filter(|r| self.laps.rows().iter().any(|row| row[c] == *r))
+            .collect()
+    }
+
+    /// The learners that ran (`lstdq`, `dpg`), in the study's order.
+    pub fn methods(&self) -> Vec<String> {
+        self.meta
+            .get("methods")
+            .map(|s| s.split_whitespace().map(str::to_string).collect())
+            .unwrap_or_else(|| vec!["lstdq".into()])
+    }
+
+    /// The scenario's default learner, whose parameter trajectories are plotted.
+    pub fn default_method(&self) -> String {
+        let m = self
+            .meta
+            .get("default_method")
+            .cloned()
+            .unwrap_or_else(|| "lstdq".into());
+        if self.methods().contains(&m) {
+            m
+        } else {
+            self.methods().into_iter().next().unwrap_or(m)
+        }
+    }
+
+    /// Rows of `updates.csv` for `seed` and `method`.
+    pub fn update_rows(&self, seed: &str, method: &str) -> Result<Vec<usize>, String> {
+        let u = &self.updates;
+        let (cs, cm) = (u.column("seed")?, u.column("method")?);
+        Ok((0..u.rows().len())
+            .filter(|&r| u.rows()[r][cs] == seed && u.rows()[r][cm] == method)
+            .collect())
     }
 
     /// The first seed (the one whose parameter trajectories are plotted).

@@ -8,10 +8,10 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::data::{RUNS, StudyData, quantile};
+use crate::data::{StudyData, quantile};
 
 /// Every figure's name, in the report's order.
-pub const FIGURES: [&str; 9] = [
+pub const FIGURES: [&str; 10] = [
     "traj",
     "cost",
     "m",
@@ -21,6 +21,7 @@ pub const FIGURES: [&str; 9] = [
     "violations",
     "td",
     "solver",
+    "evaluation",
 ];
 
 const FONT: &str = "sans-serif";
@@ -42,6 +43,7 @@ fn run_color(run: &str) -> RGBColor {
         "nmpc" => RGBColor(214, 39, 40),
         "rnmpc" => RGBColor(31, 119, 180),
         "rl-rnmpc" => RGBColor(255, 127, 14),
+        "rl-dpg" => RGBColor(148, 103, 189),
         _ => RGBColor(44, 160, 44),
     }
 }
@@ -135,6 +137,8 @@ struct Panel {
     view: Option<((f64, f64), (f64, f64))>,
     /// Whether x takes integer values (laps, updates, stages): labels without decimals.
     integer_x: bool,
+    /// Names of the integer x values (categories), if any.
+    x_names: Vec<String>,
 }
 
 impl Panel {
@@ -149,6 +153,7 @@ impl Panel {
             equal_aspect: false,
             view: None,
             integer_x: !matches!(x_label, "px [m]"),
+            x_names: Vec::new(),
         }
     }
 
@@ -194,6 +199,14 @@ impl Panel {
     }
 
     fn x_tick(&self, x: f64) -> String {
+        if !self.x_names.is_empty() {
+            let i = x.round();
+            return if (x - i).abs() < 1e-9 && i >= 0.0 {
+                self.x_names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            };
+        }
         if self.integer_x {
             if (x - x.round()).abs() < 1e-9 {
                 format!("{:.0}", x)
@@ -231,6 +244,11 @@ impl Panel {
                 .x_desc(self.x_label.as_str())
                 .y_desc(self.y_label.as_str())
                 .x_label_formatter(&|x| self.x_tick(*x))
+                .x_labels(if self.x_names.is_empty() {
+                    10
+                } else {
+                    3 * self.x_names.len() + 3
+                })
                 .light_line_style(RGBColor(238, 238, 238))
                 .label_style((FONT, 13))
                 .axis_desc_style((FONT, 14))
@@ -244,6 +262,11 @@ impl Panel {
                 .x_desc(self.x_label.as_str())
                 .y_desc(self.y_label.as_str())
                 .x_label_formatter(&|x| self.x_tick(*x))
+                .x_labels(if self.x_names.is_empty() {
+                    10
+                } else {
+                    3 * self.x_names.len() + 3
+                })
                 .light_line_style(RGBColor(238, 238, 238))
                 .label_style((FONT, 13))
                 .axis_desc_style((FONT, 14))
@@ -430,7 +453,7 @@ fn traj(d: &StudyData) -> Result<Figure, String> {
     }
     p.lines
         .push(Line::new("reference", reference, RGBColor(0, 0, 0)).dashed());
-    for run in RUNS {
+    for run in d.runs() {
         let path = last_lap_path(d, seed, run)?;
         for &(x, y) in &path {
             let _ = writeln!(csv, "{run},{x},{y}");
@@ -575,7 +598,7 @@ fn cost(d: &StudyData) -> Result<Figure, String> {
     };
     let mut p = Panel::new(title, "lap", "J");
     let mut csv = String::from("run,lap,mean,min,max\n");
-    for run in RUNS {
+    for run in d.runs() {
         across_seeds(&mut p, &mut csv, run, &d.per_lap(run, "cost")?)?;
     }
     Ok(Figure {
@@ -591,7 +614,7 @@ fn cost(d: &StudyData) -> Result<Figure, String> {
 /// initial theta as update 0.
 fn theta_history(d: &StudyData) -> Result<(Vec<f64>, Vec<Vec<f64>>), String> {
     let u = &d.updates;
-    let rows = u.select(u.column("seed")?, d.first_seed());
+    let rows = d.update_rows(d.first_seed(), &d.default_method())?;
     let names = d.theta_names();
     let initial: Vec<f64> = (0..d.theta.rows().len())
         .map(|r| d.theta.num(r, 2))
@@ -848,7 +871,7 @@ fn violations(d: &StudyData) -> Result<Figure, String> {
         "min clearance",
     );
     let mut csv = String::from("quantity,run,lap,mean,min,max\n");
-    for run in RUNS {
+    for run in d.runs() {
         let mut c = String::new();
         across_seeds(&mut a, &mut c, run, &d.per_lap(run, "violation_steps")?)?;
         for l in c.lines() {
@@ -879,17 +902,32 @@ fn zero_line(p: &Panel) -> Vec<(f64, f64)> {
 /// TD error and the conditioning of `A` per update.
 fn td(d: &StudyData) -> Result<Figure, String> {
     let u = &d.updates;
-    let mut a = Panel::new("TD error per update", "update", "TD error");
+    let method = d.default_method();
+    let mut a = Panel::new(
+        format!(
+            "TD error per update ({method}{})",
+            if method == "dpg" {
+                ": the critic's RMS"
+            } else {
+                ""
+            }
+        ),
+        "update",
+        "TD error",
+    );
     let mut b = Panel::new(
-        "conditioning of A (sigma_max / sigma_min) per update",
+        if method == "dpg" {
+            "conditioning of the critic's system per update"
+        } else {
+            "conditioning of A (sigma_max / sigma_min) per update"
+        },
         "update",
         "condition number",
     );
     b.log_y = true;
     let mut csv = String::from("seed,update,mean_td,rms_td,condition,rank\n");
-    let cs = u.column("seed")?;
     for (j, seed) in d.seeds.iter().enumerate() {
-        let rows = u.select(cs, seed);
+        let rows = d.update_rows(seed, &method)?;
         let up = u.values(&rows, "update")?;
         let (mean, rms, cond, rank) = (
             u.values(&rows, "mean_td")?,
@@ -933,7 +971,7 @@ fn td(d: &StudyData) -> Result<Figure, String> {
 fn solver(d: &StudyData) -> Result<Figure, String> {
     let s = &d.steps;
     let mut a = Panel::new(
-        "time per step, median per lap (rl-rnmpc: with Q, sensitivities, updates)",
+        "time per step, median per lap (learning runs: with sensitivities and updates)",
         "lap",
         "time [ms]",
     );
@@ -945,7 +983,7 @@ fn solver(d: &StudyData) -> Result<Figure, String> {
     );
     let mut csv = String::from("seed,run,lap,time_median_ms,time_p90_ms,failed_steps\n");
     let seed = d.first_seed();
-    for run in RUNS {
+    for run in d.runs() {
         let rows = StudyData::rows_of(s, seed, run)?;
         let (lap, time, ok) = (
             s.values(&rows, "lap")?,
@@ -976,6 +1014,74 @@ fn solver(d: &StudyData) -> Result<Figure, String> {
     })
 }
 
+/// The held-out evaluation: each candidate's paired change of the mean J per lap against
+/// the unlearned robust NMPC, with its 95 % interval.
+fn evaluation(d: &StudyData) -> Result<Figure, String> {
+    let Some(e) = &d.evaluation else {
+        return Err("no evaluation.csv: the study ran without a held-out evaluation".into());
+    };
+    let rows = e.select(e.column("reference")?, "rnmpc");
+    let names: Vec<String> = {
+        let c = e.column("candidate")?;
+        rows.iter().map(|&r| e.rows()[r][c].clone()).collect()
+    };
+    let (mean, lo, hi, viol) = (
+        e.values(&rows, "change")?,
+        e.values(&rows, "change_lower")?,
+        e.values(&rows, "change_upper")?,
+        e.values(&rows, "violating_steps")?,
+    );
+    let mut p = Panel::new(
+        format!(
+            "change of the mean J per lap against rnmpc on {} held-out seeds (95 % interval)",
+            d.meta
+                .get("eval_seeds")
+                .map_or(0, |s| s.split_whitespace().count())
+        ),
+        "candidate",
+        "change in J per lap",
+    );
+    p.x_names = names.clone();
+    let mut csv = String::from("index,candidate,change,lower,upper,violating_steps\n");
+    for i in 0..rows.len() {
+        let x = i as f64;
+        let _ = writeln!(
+            csv,
+            "{i},{},{},{},{},{}",
+            names[i], mean[i], lo[i], hi[i], viol[i]
+        );
+        let color = if names[i].starts_with("lstdq@") {
+            run_color("rl-rnmpc")
+        } else if names[i].starts_with("dpg@") {
+            run_color("rl-dpg")
+        } else if names[i] == "nmpc" || names[i] == "rnmpc" {
+            run_color(&names[i])
+        } else {
+            RGBColor(127, 127, 127)
+        };
+        if lo[i].is_finite() && hi[i].is_finite() {
+            p.lines
+                .push(Line::unlabelled(vec![(x, lo[i]), (x, hi[i])], color));
+        }
+        p.lines
+            .push(Line::unlabelled(vec![(x, mean[i])], color).markers());
+    }
+    p.lines.push(
+        Line::unlabelled(
+            vec![(-0.5, 0.0), (rows.len() as f64 - 0.5, 0.0)],
+            RGBColor(0, 0, 0),
+        )
+        .dashed(),
+    );
+    Ok(Figure {
+        name: "evaluation".into(),
+        size: (160 + 110 * rows.len() as u32, 560),
+        grid: (1, 1),
+        panels: vec![p],
+        csv,
+    })
+}
+
 /// Builds figure `name`.
 pub fn build(name: &str, d: &StudyData) -> Result<Figure, String> {
     match name {
@@ -988,6 +1094,7 @@ pub fn build(name: &str, d: &StudyData) -> Result<Figure, String> {
         "violations" => violations(d),
         "td" => td(d),
         "solver" => solver(d),
+        "evaluation" => evaluation(d),
         other => Err(format!(
             "unknown figure `{other}` (known: {})",
             FIGURES.join(", ")

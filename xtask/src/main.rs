@@ -1,9 +1,12 @@
 //! `cargo xtask`: project automation.
 //!
 //! `cargo xtask reproduce [--quick] [--only NAME,...] [--out DIR] [--seed S] [--seeds K]
-//! [--scenario FILE] [--hessian exact|paper] [--jobs N] [--laps N]` runs the study of the
-//! spec's section 6 and leaves under `DIR` (default `target/reproduce/`, relative paths
-//! are taken from the workspace root):
+//! [--scenario FILE] [--hessian exact|paper] [--jobs N] [--laps N] [--methods M,..]
+//! [--eval-seeds K] [--first-eval-seed S] [--eval-laps N] [--no-sweep]` runs the study of
+//! the spec's sections 6 and 8 (the learners on the learning seeds, then every learned
+//! theta frozen on held-out seeds against the unlearned robust NMPC and the yardstick)
+//! and leaves under `DIR` (default `target/reproduce/`, relative paths are taken from the
+//! workspace root):
 //!
 //! * `data/`: the raw results of `rl-rnmpc study` (steps, laps, updates, predictions,
 //!   solver statistics, the learned theta) and `manifest.txt`;
@@ -80,6 +83,21 @@ struct ReproduceArgs {
     /// Laps of every closed loop (default: the scenario's; 2 with --quick).
     #[arg(long)]
     laps: Option<usize>,
+    /// The learners (comma-separated lstdq,dpg; default: both).
+    #[arg(long)]
+    methods: Option<String>,
+    /// Number of held-out evaluation seeds (default: the scenario's; 2 with --quick).
+    #[arg(long)]
+    eval_seeds: Option<usize>,
+    /// The first held-out evaluation seed (default: the scenario's).
+    #[arg(long)]
+    first_eval_seed: Option<u64>,
+    /// Laps of every evaluation closed loop (default: the scenario's; 2 with --quick).
+    #[arg(long)]
+    eval_laps: Option<usize>,
+    /// Skip the yardstick of the evaluation.
+    #[arg(long)]
+    no_sweep: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -254,8 +272,20 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
     let rev = revision(&root);
     let manifest = format!(
         "scenario_hash={scenario_hash}\nquick={}\nlaps={:?}\nseed={:?}\nseeds={}\n\
-         hessian={:?}\nalpha={:?}\nmax_step={:?}\nrevision={rev}\n",
-        args.quick, args.laps, args.seed, args.seeds, args.hessian, args.alpha, args.max_step
+         hessian={:?}\nalpha={:?}\nmax_step={:?}\nmethods={:?}\neval_seeds={:?}\n\
+         first_eval_seed={:?}\neval_laps={:?}\nno_sweep={}\nrevision={rev}\n",
+        args.quick,
+        args.laps,
+        args.seed,
+        args.seeds,
+        args.hessian,
+        args.alpha,
+        args.max_step,
+        args.methods,
+        args.eval_seeds,
+        args.first_eval_seed,
+        args.eval_laps,
+        args.no_sweep
     );
     let manifest_path = data_dir.join("manifest.txt");
     let up_to_date = args.only.is_some()
@@ -312,6 +342,21 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
         if let Some(r) = args.max_step {
             cmd.arg("--max-step").arg(r.to_string());
         }
+        if let Some(m) = &args.methods {
+            cmd.arg("--methods").arg(m);
+        }
+        if let Some(k) = args.eval_seeds {
+            cmd.arg("--eval-seeds").arg(k.to_string());
+        }
+        if let Some(s) = args.first_eval_seed {
+            cmd.arg("--first-eval-seed").arg(s.to_string());
+        }
+        if let Some(l) = args.eval_laps {
+            cmd.arg("--eval-laps").arg(l.to_string());
+        }
+        if args.no_sweep {
+            cmd.arg("--no-sweep");
+        }
         if let Some(h) = args.hessian {
             cmd.arg("--hessian").arg(match h {
                 HessianArg::Exact => "exact",
@@ -347,6 +392,10 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
     }
     let d = StudyData::read(&data_dir)?;
     figures::register_font()?;
+    let only: Vec<String> = only
+        .into_iter()
+        .filter(|n| n != "evaluation" || d.evaluation.is_some() || args.only.is_some())
+        .collect();
     for name in &only {
         let clock = Instant::now();
         figures::build(name, &d)?.write(&out)?;

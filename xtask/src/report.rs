@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use crate::data::{RUNS, StudyData, mean_std, quantile};
+use crate::data::{StudyData, Table, learning_run, mean_std, quantile};
 
 /// What the report says about the run besides the data.
 #[derive(Debug, Clone)]
@@ -66,7 +66,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     let meta = |k: &str| d.meta.get(k).cloned().unwrap_or_else(|| "?".into());
     let _ = writeln!(
         r,
-        "# Reproduction: approximate robust NMPC tuned by second-order LSTDQ\n"
+        "# Reproduction: approximate robust NMPC tuned by reinforcement learning\n"
     );
     if setup.quick {
         let _ = writeln!(
@@ -85,7 +85,23 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
         setup.scenario,
         setup.scenario_hash
     );
-    let _ = writeln!(r, "| seeds | {} |", meta("seeds"));
+    let _ = writeln!(r, "| learning seeds | {} |", meta("seeds"));
+    if d.evaluation.is_some() {
+        let _ = writeln!(
+            r,
+            "| held-out evaluation seeds | {} ({} laps each) |",
+            meta("eval_seeds"),
+            meta("eval_laps")
+        );
+    }
+    let _ = writeln!(
+        r,
+        "| plant disturbances | d1 ~ N({}, {}^2), d2 ~ N({}, {}^2) |",
+        meta("mean_d1"),
+        meta("std_d1"),
+        meta("mean_d2"),
+        meta("std_d2")
+    );
     let _ = writeln!(
         r,
         "| laps per closed loop | {} ({} steps each) |",
@@ -94,13 +110,27 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     );
     let _ = writeln!(
         r,
-        "| learning | {} transitions, batches of {}, step size {}, trust region {}, Hessian of Q: {} |",
+        "| learners | {} (the scenario's default: `{}`), {} transitions each |",
+        d.methods()
+            .iter()
+            .map(|m| format!("`{m}`"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        d.default_method(),
         meta("transitions"),
+    );
+    let _ = writeln!(
+        r,
+        "| LSTDQ | batches of {}, step size {}, trust region {}, Hessian of Q: {}, value baseline: {} |",
         meta("batch_size"),
         meta("step_size"),
         meta("max_step_norm"),
-        meta("hessian")
+        meta("hessian"),
+        meta("value_baseline")
     );
+    if d.methods().iter().any(|m| m == "dpg") {
+        let _ = writeln!(r, "| policy gradient | {} |", meta("dpg"));
+    }
     let _ = writeln!(r, "| margin | {} |", meta("margin"));
     let _ = writeln!(r, "| git revision | `{}` |", setup.revision);
     let _ = writeln!(r, "| machine | {} |", setup.machine);
@@ -108,14 +138,18 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     let _ = writeln!(r);
     let _ = writeln!(
         r,
-        "The runs, all on the same plant disturbances (common random numbers, one stream \
-         per seed):\n\n\
+        "On each learning seed, all on the same plant disturbances (common random numbers, \
+         one stream per seed):\n\n\
          * `nmpc`: the nominal NMPC;\n\
          * `rnmpc`: the approximate robust NMPC at the initial theta;\n\
-         * `rl-rnmpc`: the robust NMPC learning on-line (exploration on the action, one \
-         LSTDQ update per batch): the paper's RL-RNMPC curve;\n\
-         * `rl-rnmpc-frozen`: the robust NMPC at the theta learned by `rl-rnmpc`, frozen, \
-         without exploration: the learned parameters judged on their own.\n"
+         * `rl-rnmpc`: the robust NMPC learning on-line with second-order LSTDQ \
+         (exploration on the action, one update per batch): the paper's RL-RNMPC curve;\n\
+         * `rl-dpg`: the robust NMPC learning on-line with the deterministic policy \
+         gradient.\n\n\
+         The learning runs carry their exploration noise, so their laps are not a measure \
+         of the learned parameters. Those are judged in the held-out evaluation below: \
+         frozen, without exploration, on plant seeds no learning run used, each paired \
+         with the unlearned robust NMPC on the same disturbances.\n"
     );
 
     let _ = writeln!(r, "## Results per scheme\n");
@@ -134,7 +168,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
          iterations median / p90 / max |"
     );
     let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|---|");
-    for run in RUNS {
+    for run in d.runs() {
         let costs: Vec<f64> = d.per_lap(run, "cost")?.concat();
         let (m, s) = mean_std(&costs);
         let viol: f64 = d.per_lap(run, "violation_steps")?.concat().iter().sum();
@@ -178,7 +212,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
             d.seeds.len()
         );
         let _ = writeln!(r, "| run | mean | std | min | max |\n|---|---|---|---|---|");
-        for run in RUNS {
+        for run in d.runs() {
             let per_seed: Vec<f64> = d
                 .per_lap(run, "cost")?
                 .iter()
@@ -194,10 +228,11 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
         }
     }
 
-    // The learned theta of the first seed.
+    // The learned theta of the first seed and the default learner.
     let names = d.theta_names();
     let u = &d.updates;
-    let rows = u.select(u.column("seed")?, d.first_seed());
+    let method = d.default_method();
+    let rows = d.update_rows(d.first_seed(), &method)?;
     let initial: Vec<f64> = (0..d.theta.rows().len())
         .map(|i| d.theta.num(i, 2))
         .collect();
@@ -216,7 +251,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     };
     let _ = writeln!(
         r,
-        "\n## The learned theta (seed {}, after {} updates)\n",
+        "\n## The learned theta (`{method}`, seed {}, after {} updates)\n",
         d.first_seed(),
         rows.len()
     );
@@ -272,8 +307,8 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     let _ = writeln!(
         r,
         "\nThe full trajectories are in `m.csv`, `dbar.csv`, `sigma.csv`, `lambda.csv`, and \
-         every seed's final theta in `data/theta_learned_<seed>.ron` (readable by \
-         `rl-rnmpc solve --theta`)."
+         every learner's final theta in `data/theta_learned_<method>_<seed>.ron` (readable \
+         by `rl-rnmpc solve --theta`, `closed-loop --theta` and `evaluate --theta`)."
     );
 
     let _ = writeln!(r, "\n## Wall time\n");
@@ -281,7 +316,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     for (stage, t) in &setup.timings {
         let _ = writeln!(r, "| {stage} | {t:.1} |");
     }
-    for run in RUNS {
+    for run in d.runs() {
         let w: f64 = solver_value(d, run, "wall_s")?.iter().sum();
         let _ = writeln!(
             r,
@@ -312,72 +347,275 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
         let _ = writeln!(r, "![{f}]({f}.png)\n\n{caption} (`{f}.csv`, `{f}.svg`)\n");
     }
 
-    let _ = writeln!(r, "## Against the paper's claims\n");
-    let k = 5;
-    let (jn, jr, jl, jf) = (
-        tail_mean(d, "nmpc", k)?,
-        tail_mean(d, "rnmpc", k)?,
-        tail_mean(d, "rl-rnmpc", k)?,
-        tail_mean(d, "rl-rnmpc-frozen", k)?,
-    );
-    let all =
-        |run: &str| -> Result<f64, String> { Ok(mean_std(&d.per_lap(run, "cost")?.concat()).0) };
-    let (an, ar, al, af) = (
-        all("nmpc")?,
-        all("rnmpc")?,
-        all("rl-rnmpc")?,
-        all("rl-rnmpc-frozen")?,
-    );
-    // The claim holds when the run is below both others over all laps and over the last
-    // laps; "only over the last laps" when learning shows late; otherwise it does not.
-    let verdict = |tail: f64, whole: f64| {
-        let (t, w) = (tail < jn && tail < jr, whole < an && whole < ar);
-        match (t, w) {
-            (true, true) => "holds".to_string(),
-            (true, false) => format!("holds only over the last {k} laps"),
-            (false, true) => format!("holds over all laps but not over the last {k}"),
-            (false, false) => "does not hold".to_string(),
-        }
-    };
-    let _ = writeln!(
-        r,
-        "1. *Learning lowers the closed-loop cost below both the nominal NMPC and the \
-         unlearned RNMPC.* Mean J over all laps: `nmpc` {an:.3}, `rnmpc` {ar:.3}, \
-         `rl-rnmpc` (learning, with exploration) {al:.3}, `rl-rnmpc-frozen` (the learned \
-         theta, no exploration) {af:.3}; over the last {k} laps: {jn:.3}, {jr:.3}, {jl:.3}, \
-         {jf:.3}. The claim **{}** for the learning run itself and **{}** for the learned \
-         parameters (differences of a few per cent are within the lap-to-lap spread of the \
-         table above).",
-        verdict(jl, al),
-        verdict(jf, af)
-    );
-    let _ = writeln!(
-        r,
-        "2. *Learning grows most sigma_k and shrinks some.* Here {grew} of the {n} `sigma_k` \
-         grew and {shrank} shrank (the rest did not move by more than 1e-6 relative)."
-    );
-    let viol = |run: &str| -> Result<f64, String> {
-        Ok(d.per_lap(run, "violation_steps")?.concat().iter().sum())
-    };
-    let _ = writeln!(
-        r,
-        "3. *The robust NMPC avoids the obstacles the nominal one hits.* Violating steps: \
-         `nmpc` {}, `rnmpc` {}, `rl-rnmpc` {}, `rl-rnmpc-frozen` {}.",
-        viol("nmpc")?,
-        viol("rnmpc")?,
-        viol("rl-rnmpc")?,
-        viol("rl-rnmpc-frozen")?
-    );
-    let _ = writeln!(
-        r,
-        "\nWhere this reproduction differs from the paper (see `docs/learning.md` and \
-         `docs/ocp.md`): the paper's step size `alpha = 1e-6` barely moves theta on this \
-         scenario, so the shipped scenario uses the step size in the setup table; the \
-         Newton step uses a truncated-SVD pseudo-inverse because `A` is singular (rank \
-         about 71 of 75); the learning laps carry the exploration noise, which the \
-         paper's figure of J does not separate from the effect of learning, hence the \
-         frozen run; solves that fail are retried and, if they still fail, the plant runs \
-         on a fallback input and the transition is dropped (counted above)."
-    );
+    if let Some(e) = &d.evaluation {
+        evaluation_section(&mut r, d, e)?;
+    }
+    claims(&mut r, d, grew, shrank, n)?;
     Ok(r)
+}
+
+/// One row of `evaluation.csv`.
+struct EvalRow {
+    candidate: String,
+    mean_cost: f64,
+    change: f64,
+    lower: f64,
+    upper: f64,
+    percent: f64,
+    violating: f64,
+    failed: f64,
+}
+
+fn eval_rows(e: &Table, reference: &str) -> Result<Vec<EvalRow>, String> {
+    let rows = e.select(e.column("reference")?, reference);
+    let c = e.column("candidate")?;
+    let col = |name: &str| e.values(&rows, name);
+    let (m, ch, lo, hi, pc, v, f) = (
+        col("mean_cost")?,
+        col("change")?,
+        col("change_lower")?,
+        col("change_upper")?,
+        col("change_percent")?,
+        col("violating_steps")?,
+        col("failed_solves")?,
+    );
+    Ok(rows
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| EvalRow {
+            candidate: e.rows()[r][c].clone(),
+            mean_cost: m[i],
+            change: ch[i],
+            lower: lo[i],
+            upper: hi[i],
+            percent: pc[i],
+            violating: v[i],
+            failed: f[i],
+        })
+        .collect())
+}
+
+/// What an interval says, in words.
+fn verdict(row: &EvalRow) -> &'static str {
+    if row.upper < 0.0 {
+        "lower"
+    } else if row.lower > 0.0 {
+        "higher"
+    } else {
+        "not distinguishable"
+    }
+}
+
+/// The violating steps the targets allow: 5 in 5 seeds of 25 laps, pro rata.
+fn allowed_violations(d: &StudyData) -> f64 {
+    let seeds = d
+        .meta
+        .get("eval_seeds")
+        .map_or(0, |s| s.split_whitespace().count()) as f64;
+    let laps = d.meta_num("eval_laps").unwrap_or(0.0);
+    5.0 * seeds * laps / 125.0
+}
+
+fn is_sweep(name: &str) -> bool {
+    name.starts_with("sigma=") || name.starts_with("lambda*")
+}
+
+fn evaluation_section(r: &mut String, d: &StudyData, e: &Table) -> Result<(), String> {
+    let rows = eval_rows(e, "rnmpc")?;
+    let vs_nmpc = eval_rows(e, "nmpc")?;
+    let _ = writeln!(r, "## Held-out evaluation\n");
+    let _ = writeln!(
+        r,
+        "Every candidate ran {} laps on each of the evaluation seeds {} (no exploration, \
+         no learning). The change is that of the mean J per lap against `rnmpc` (the \
+         unlearned robust NMPC), paired per seed (same disturbances), with the 95 % \
+         Student-t interval over the seeds; `lstdq@S` / `dpg@S` are the thetas learned on \
+         seed S, `@all` their per-seed mean over the learning seeds; `sigma=V` and \
+         `lambda*F` are the yardstick (every `sigma_k = V`; `Lambda` scaled by `F`).\n",
+        d.meta.get("eval_laps").map_or("?", String::as_str),
+        d.meta.get("eval_seeds").map_or("?", String::as_str),
+    );
+    let _ = writeln!(
+        r,
+        "| candidate | mean J | change against `rnmpc` [95 % interval] | change % | against `nmpc` | violating steps | failed solves | verdict |\n|---|---|---|---|---|---|---|---|"
+    );
+    for row in &rows {
+        let against_nmpc = vs_nmpc
+            .iter()
+            .find(|v| v.candidate == row.candidate)
+            .filter(|_| row.candidate != "nmpc")
+            .map_or("–".to_string(), |v| {
+                format!("{:+.4} [{:+.4}, {:+.4}]", v.change, v.lower, v.upper)
+            });
+        let (change, pct, ver) = if row.candidate == "rnmpc" {
+            ("–".to_string(), "–".to_string(), "reference")
+        } else {
+            (
+                format!("{:+.4} [{:+.4}, {:+.4}]", row.change, row.lower, row.upper),
+                format!("{:+.2}", row.percent),
+                verdict(row),
+            )
+        };
+        let _ = writeln!(
+            r,
+            "| `{}` | {:.4} | {change} | {pct} | {against_nmpc} | {} | {} | {ver} |",
+            row.candidate, row.mean_cost, row.violating, row.failed
+        );
+    }
+    let allowed = allowed_violations(d);
+    let best = rows
+        .iter()
+        .filter(|x| is_sweep(&x.candidate) && x.violating <= allowed)
+        .min_by(|a, b| a.change.total_cmp(&b.change));
+    let _ = writeln!(r);
+    match best {
+        Some(b) => {
+            let _ = writeln!(
+                r,
+                "The yardstick: the best simple tuning with at most {allowed:.1} violating \
+                 steps (5 per 5 x 25 laps, pro rata) is `{}`, {:+.4} ({:+.2} %) per lap.\n",
+                b.candidate, b.change, b.percent
+            );
+        }
+        None => {
+            let _ = writeln!(
+                r,
+                "No yardstick candidate stays within {allowed:.1} violating steps.\n"
+            );
+        }
+    }
+    Ok(())
+}
+
+fn claims(
+    r: &mut String,
+    d: &StudyData,
+    grew: usize,
+    shrank: usize,
+    n: usize,
+) -> Result<(), String> {
+    let _ = writeln!(r, "## Against the paper's claims\n");
+    let _ = writeln!(
+        r,
+        "Every verdict below is computed from the held-out evaluation's intervals, not from \
+         single-seed means.\n"
+    );
+    let Some(e) = &d.evaluation else {
+        let _ = writeln!(
+            r,
+            "The study ran without a held-out evaluation: no verdict on the closed-loop cost."
+        );
+        return Ok(());
+    };
+    let rows = eval_rows(e, "rnmpc")?;
+    let vs_nmpc = eval_rows(e, "nmpc")?;
+    let allowed = allowed_violations(d);
+    let best = rows
+        .iter()
+        .filter(|x| is_sweep(&x.candidate) && x.violating <= allowed)
+        .min_by(|a, b| a.change.total_cmp(&b.change));
+    let _ = writeln!(
+        r,
+        "1. *Learning lowers the closed-loop cost below the unlearned RNMPC and the nominal \
+         NMPC.*"
+    );
+    for m in d.methods() {
+        let prefix = format!("{m}@");
+        let learned: Vec<&EvalRow> = rows
+            .iter()
+            .filter(|x| x.candidate.starts_with(&prefix))
+            .collect();
+        let single: Vec<&&EvalRow> = learned
+            .iter()
+            .filter(|x| !x.candidate.ends_with("@all"))
+            .collect();
+        let lower = single.iter().filter(|x| x.upper < 0.0).count();
+        let below_nmpc = single
+            .iter()
+            .filter(|x| {
+                vs_nmpc
+                    .iter()
+                    .any(|v| v.candidate == x.candidate && v.upper < 0.0)
+            })
+            .count();
+        let headline = learned
+            .iter()
+            .find(|x| x.candidate.ends_with("@all"))
+            .or(single.first().map(|v| &**v))
+            .copied();
+        let Some(h) = headline else { continue };
+        let target = match best {
+            Some(b) => {
+                let met = h.upper < 0.0
+                    && h.change <= b.change
+                    && h.violating <= allowed * (single.len().max(1) as f64);
+                format!(
+                    "; against the yardstick's best `{}` ({:+.4}): target **{}**",
+                    b.candidate,
+                    b.change,
+                    if met { "met" } else { "not met" }
+                )
+            }
+            None => String::new(),
+        };
+        let _ = writeln!(
+            r,
+            "   * `{m}` (learning run `{}`): {lower} of {} learned thetas lower J against \
+             `rnmpc` (interval below zero) and {below_nmpc} against `nmpc`; `{}`: {:+.4} \
+             [{:+.4}, {:+.4}] per lap ({:+.2} %), {} violating steps: the claim **{}**{target}.",
+            learning_run(&m),
+            single.len(),
+            h.candidate,
+            h.change,
+            h.lower,
+            h.upper,
+            h.percent,
+            h.violating,
+            if h.upper < 0.0 {
+                "holds against rnmpc"
+            } else if h.lower > 0.0 {
+                "does not hold: the cost is higher"
+            } else {
+                "is not shown: the interval contains zero"
+            },
+        );
+    }
+    let _ = writeln!(
+        r,
+        "2. *Learning grows most sigma_k and shrinks some.* `{}` on seed {}: {grew} of the \
+         {n} `sigma_k` grew and {shrank} shrank (the rest moved by less than 1e-6 relative).",
+        d.default_method(),
+        d.first_seed()
+    );
+    let viol = |name: &str| {
+        rows.iter()
+            .find(|x| x.candidate == name)
+            .map(|x| x.violating)
+    };
+    if let (Some(vn), Some(vr)) = (viol("nmpc"), viol("rnmpc")) {
+        let cost = rows.iter().find(|x| x.candidate == "nmpc");
+        let _ = writeln!(
+            r,
+            "3. *The robust NMPC avoids the obstacles the nominal one hits.* Violating steps \
+             on the held-out seeds: `nmpc` {vn}, `rnmpc` {vr}; the nominal NMPC's cost \
+             against `rnmpc`: {}.",
+            cost.map_or("–".to_string(), |c| format!(
+                "{:+.4} [{:+.4}, {:+.4}] ({})",
+                c.change,
+                c.lower,
+                c.upper,
+                verdict(c)
+            ))
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\nWhere this reproduction differs from the paper (`docs/learning.md`): the paper's \
+         step size `alpha = 1e-6` barely moves theta on this scenario, so the scenario sets \
+         its own; the Newton step uses a truncated-SVD pseudo-inverse because `A` is \
+         singular (rank about 71 of 75); solves that fail are retried and, if they still \
+         fail, the plant runs on a fallback input and the transition is dropped (counted \
+         above); the policy-gradient learner is not in the paper."
+    );
+    Ok(())
 }

@@ -303,7 +303,7 @@ pub enum HessianChoice {
 }
 
 /// The learner of `rl-rnmpc learn` and of the study.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum LearningMethod {
     /// Second-order LSTD Q-learning (the paper's method).
     #[default]
@@ -371,21 +371,24 @@ pub struct DpgSpec {
 }
 
 impl Default for DpgSpec {
+    /// The settings of `docs/learning.md`: batches of 2000, twice the spec's
+    /// exploration, damping `1e-2`, a policy change of at most `0.01` per update,
+    /// `lambda = 0.5`, `M` symmetric and one `dbar` for all stages.
     fn default() -> Self {
         Self {
             batch_size: 2000,
             step_size: 1.0,
             step_size_decay: 1.0,
-            exploration_std: [0.05, 0.1],
+            exploration_std: [0.1, 0.2],
             exploration_decay: 1.0,
-            damping: 1e-3,
-            max_policy_change: Some(0.02),
-            trace_decay: 0.0,
+            damping: 1e-2,
+            max_policy_change: Some(0.01),
+            trace_decay: 0.5,
             critic_memory: 0.0,
             harmonics: 8,
             ties: ParameterTies {
                 symmetric_m: true,
-                shared_dbar: false,
+                shared_dbar: true,
                 shared_sigma: false,
             },
         }
