@@ -41,6 +41,8 @@ pub struct RobotFeatures {
     reference: FigureEight,
     lap_steps: usize,
     harmonics: usize,
+    /// Only the constant (the level of the cost-to-go).
+    constant_only: bool,
 }
 
 impl RobotFeatures {
@@ -50,18 +52,34 @@ impl RobotFeatures {
             reference: scenario.figure_eight(),
             lap_steps: scenario.reference.lap_steps,
             harmonics,
+            constant_only: false,
+        }
+    }
+
+    /// The constant feature alone.
+    pub fn offset(scenario: &Scenario) -> Self {
+        Self {
+            constant_only: true,
+            ..Self::new(scenario, 0)
         }
     }
 }
 
 impl StateFeatures for RobotFeatures {
     fn num_features(&self) -> usize {
-        1 + 2 * self.harmonics + 9
+        if self.constant_only {
+            1
+        } else {
+            1 + 2 * self.harmonics + 9
+        }
     }
 
     fn features(&self, state: &[f64], out: &mut [f64]) {
         let k = state[3].max(0.0).round() as usize;
         out[0] = 1.0;
+        if self.constant_only {
+            return;
+        }
         let phase =
             2.0 * std::f64::consts::PI * (k % self.lap_steps) as f64 / self.lap_steps as f64;
         let mut o = 1;

@@ -36,7 +36,7 @@ use rnmpc_sens::SensitivityOptions;
 use wmr_sim::Scenario;
 use wmr_sim::closed_loop::StepRecord;
 use wmr_sim::laps::{LapRecorder, LapSummary};
-use wmr_sim::scenario::{HessianChoice, LearningMethod, ThetaSpec};
+use wmr_sim::scenario::{HessianChoice, LearningMethod, ThetaSpec, ValueBaseline};
 
 use crate::AppError;
 use crate::checkpoint::{
@@ -313,7 +313,7 @@ pub struct LearningConfig {
     /// Learn with a value baseline ([`rl_lstdq::WithBaseline`] with
     /// [`RobotFeatures`]): `Q_theta + c' chi(s)`, `c` solved exactly at each update, so
     /// that the TD fit places the level of the cost-to-go in `c`, not in `theta`.
-    pub value_baseline: bool,
+    pub value_baseline: ValueBaseline,
 }
 
 impl LearningConfig {
@@ -469,11 +469,11 @@ pub fn run_learning_resumable(
         argument: "initial theta".into(),
         reason: e.to_string(),
     })?;
-    let features = BaselineFeatures(
-        config
-            .value_baseline
-            .then(|| RobotFeatures::new(scenario, DEFAULT_HARMONICS)),
-    );
+    let features = BaselineFeatures(match config.value_baseline {
+        ValueBaseline::None => None,
+        ValueBaseline::Offset => Some(RobotFeatures::offset(scenario)),
+        ValueBaseline::Features => Some(RobotFeatures::new(scenario, DEFAULT_HARMONICS)),
+    });
     let approx = WithBaseline::new(approx, features);
     let constraints = approx
         .inner()

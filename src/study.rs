@@ -879,7 +879,11 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
         g.trace_decay,
         g.ties
     );
-    let _ = writeln!(meta, "value_baseline={}", scenario.learning.value_baseline);
+    let _ = writeln!(
+        meta,
+        "value_baseline={:?}",
+        scenario.learning.value_baseline
+    );
     if let Some(e) = &study.evaluation {
         let _ = writeln!(
             meta,

@@ -62,8 +62,9 @@ struct ReproduceArgs {
     /// The first seed (default: the scenario's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Repeat the study on this many seeds (seed, seed + 1, ...): mean and spread.
-    #[arg(long, default_value_t = 1)]
+    /// Learn on this many seeds (seed, seed + 1, ...): every learned theta is evaluated,
+    /// and the figures show the mean and range.
+    #[arg(long, default_value_t = 3)]
     seeds: usize,
     /// Scenario file.
     #[arg(long, default_value = "scenarios/wmr_paper.ron")]

@@ -325,6 +325,18 @@ impl LearningMethod {
     }
 }
 
+/// The value baseline of the LSTDQ learner (`learning.value_baseline`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ValueBaseline {
+    /// None: `Q_theta` alone (the paper's).
+    #[default]
+    None,
+    /// A constant: the level of the cost-to-go.
+    Offset,
+    /// A constant, harmonics of the lap's phase and the tracking error to second order.
+    Features,
+}
+
 /// Groups of `theta` that a learner treats as one parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -419,9 +431,9 @@ pub struct LearningSpec {
     #[serde(default)]
     pub max_step_norm: Option<f64>,
     /// LSTDQ with a value baseline `c' chi(s)` added to `Q` and `V` (weights solved
-    /// exactly at every update, `rl_lstdq::WithBaseline`): default false, the paper's.
+    /// exactly at every update, `rl_lstdq::WithBaseline`): default `None`, the paper's.
     #[serde(default)]
-    pub value_baseline: bool,
+    pub value_baseline: ValueBaseline,
     /// The policy-gradient learner (default: [`DpgSpec::default`]).
     #[serde(default)]
     pub dpg: DpgSpec,
