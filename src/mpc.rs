@@ -14,7 +14,7 @@ use rnmpc_ocp::nlp::{
     WarmStart,
 };
 use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpError, OcpModel, RobustOcp, Scheme};
-use rnmpc_sens::{SensitivityOptions, SensitivityResult, SensitivityWorkspace};
+use rnmpc_sens::{RowSensitivity, SensitivityOptions, SensitivityResult, SensitivityWorkspace};
 use wmr_sim::Scenario;
 use wmr_sim::reference::FigureEight;
 use wmr_sim::scenario::{Feedback, Margin as ScenarioMargin};
@@ -220,6 +220,10 @@ pub struct Evaluation {
     pub sensitivities: Option<SensitivityResult>,
     /// Why sensitivities were requested but are missing (a failed solve or KKT system).
     pub sensitivity_error: Option<String>,
+    /// With [`SensitivityOptions::rows`] on a `V` solve: the policy's sensitivities,
+    /// `d u_0* / d theta` (`dx_dtheta`, `2 x p`) and `d u_0* / d s` (`dx_drhs`, `2 x 3`:
+    /// the initial state is the constant of the rows `x_0 - s = 0`).
+    pub policy_sensitivities: Option<RowSensitivity>,
 }
 
 /// How a solve is started.
@@ -632,7 +636,7 @@ fn solve_workspace(
     };
     // The final KKT system only serves dz*/dtheta (and the exact Hessian): without it
     // the solve saves the Hessian at the final iterate.
-    settings.final_kkt = sensitivities.is_some_and(|o| o.primal_dual || o.exact_hessian);
+    settings.final_kkt = sensitivities.is_some_and(|o| o.needs_final_system());
     w.solver.set_settings(settings)?;
     let sol = w
         .solver
@@ -653,7 +657,7 @@ fn solve_workspace(
             None => w.last_good = Some(w.solver.solution().clone()),
         }
     }
-    let (mut sens, mut sens_err) = (None, None);
+    let (mut sens, mut sens_err, mut rows) = (None, None, None);
     if let Some(options) = sensitivities {
         let mut r = SensitivityResult::default();
         match w
@@ -662,6 +666,24 @@ fn solve_workspace(
         {
             Ok(()) => sens = Some(r),
             Err(e) => sens_err = Some(e.to_string()),
+        }
+        if options.rows && w.ocp.action().is_none() && status.is_success() {
+            let l = w.ocp.layout();
+            let u0 = l.variables[0].u;
+            let variables: Vec<usize> = (u0..u0 + l.nu).collect();
+            let initial = l.rows[0].initial;
+            let rhs_rows: Vec<usize> = (initial..initial + l.nx).collect();
+            let mut out = RowSensitivity::default();
+            match w.sensitivities.rows_into(
+                &mut w.solver,
+                &mut w.ocp,
+                &variables,
+                &rhs_rows,
+                &mut out,
+            ) {
+                Ok(()) => rows = Some(out),
+                Err(e) => sens_err = Some(format!("policy sensitivities: {e}")),
+            }
         }
     }
     Ok(Evaluation {
@@ -672,5 +694,6 @@ fn solve_workspace(
         solve_time,
         sensitivities: sens,
         sensitivity_error: sens_err,
+        policy_sensitivities: rows,
     })
 }

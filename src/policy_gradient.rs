@@ -3,7 +3,8 @@
 //!
 //! [`RobotPolicy`] makes the robust NMPC a [`PolicyApproximator`] with state
 //! `(px, py, psi, k)`: `pi(s) = u_0*` of the policy NLP, `d pi / d theta` the `u_0` rows
-//! of `dz*/dtheta` from `rnmpc-sens` (the solver's final KKT factorisation), and the
+//! of `dz*/dtheta` from `rnmpc-sens` (by the adjoint of the solver's final KKT
+//! factorisation, `SensitivityWorkspace::rows_into`), and the
 //! critic's value features `chi(s) = (V_theta(s), RobotFeatures(s))`: the NLP's own
 //! value, a constant, harmonics of the lap's phase and the tracking error to second
 //! order ([`crate::features`]). Without the tracking-error terms the critic's baseline
@@ -45,11 +46,13 @@ use crate::mpc::{Evaluation, MpcController, Start, closed_loop_settings};
 /// tracking error `e` (9).
 const NOISE_FEATURES: usize = 18;
 
-/// The sensitivities a policy evaluation needs: `dz*/dtheta` (for the `u_0` rows).
+/// The sensitivities a policy evaluation needs: the `u_0` rows of `dz*/dtheta`, by the
+/// adjoint of the final KKT system (two solves, not one per parameter).
 const POLICY_SENSITIVITIES: SensitivityOptions = SensitivityOptions {
     paper_hessian: false,
-    primal_dual: true,
+    primal_dual: false,
     exact_hessian: false,
+    rows: true,
 };
 
 /// The robust NMPC as a parameterised policy (state `(px, py, psi, k)`).
@@ -207,7 +210,7 @@ impl PolicyApproximator for RobotPolicy {
         let s = [state[0], state[1], state[2]];
         let k = state[3].max(0.0).round() as usize;
         let e = self.solve(&s, k)?;
-        let sens = match (&e.sensitivities, e.status.is_success()) {
+        let sens = match (&e.policy_sensitivities, e.status.is_success()) {
             (Some(sens), true) => sens,
             _ => {
                 self.failed_solves += 1;
@@ -217,10 +220,7 @@ impl PolicyApproximator for RobotPolicy {
                 }));
             }
         };
-        let u0 = self.controller.ocp().layout().variables[0].u;
-        let mut jacobian = Vec::with_capacity(2 * self.theta.len());
-        jacobian.extend_from_slice(sens.dx_row(u0));
-        jacobian.extend_from_slice(sens.dx_row(u0 + 1));
+        let jacobian = sens.dx_dtheta.clone();
         let mut value_features = vec![0.0; self.num_value_features()];
         value_features[0] = e.value;
         self.features.features(state, &mut value_features[1..]);

@@ -49,21 +49,26 @@ pub struct SolveOptions {
     pub hessian: Option<HessianKind>,
 }
 
-/// The JSON output.
+/// The JSON output. Values of a solve that did not converge are `null`: a failed solve
+/// has no value, input or derivatives to report.
 #[derive(Debug, Clone, Serialize)]
 pub struct SolveReport {
     /// Solver status (IPOPT-like name).
     pub status: String,
     /// `V(s)` or `Q(s, a)`.
-    pub value: f64,
+    pub value: Option<f64>,
     /// `u_0*`.
-    pub u0: [f64; 2],
+    pub u0: Option<[f64; 2]>,
     /// Solver iterations (all attempts).
     pub iterations: usize,
     /// Wall time of the solves [s].
     pub solve_time_s: f64,
     /// `dV/dtheta` in canonical order.
-    pub gradient: Vec<f64>,
+    pub gradient: Option<Vec<f64>>,
+    /// `d pi / d theta` (2 rows of the canonical entries) of a converged `V` solve.
+    pub dpi_dtheta: Option<Vec<Vec<f64>>>,
+    /// `d pi / d s` (2 rows of 3) of a converged `V` solve.
+    pub dpi_ds: Option<Vec<Vec<f64>>>,
     /// The requested Hessian, row-major rows, canonical order.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hessian: Option<Vec<Vec<f64>>>,
@@ -150,6 +155,7 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
         paper_hessian: options.hessian.is_some(),
         primal_dual: false,
         exact_hessian: options.hessian == Some(HessianKind::Exact),
+        rows: options.action.is_none(),
     };
     let e = controller.evaluate_one_off(
         &options.state,
@@ -159,27 +165,37 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
     )?;
     let names = controller.ocp().layout().theta;
     let p = names.len();
-    let (gradient, hessian) = match &e.sensitivities {
-        Some(s) => {
+    let converged = e.status.is_success();
+    let (gradient, hessian) = match (&e.sensitivities, converged) {
+        (Some(s), true) => {
             let h = match options.hessian {
                 Some(HessianKind::Exact) => Some(&s.exact_hessian),
                 Some(HessianKind::Paper) => Some(&s.paper_hessian),
                 None => None,
             };
             (
-                s.gradient.clone(),
+                Some(s.gradient.clone()),
                 h.map(|h| h.chunks(p).map(<[f64]>::to_vec).collect()),
             )
         }
-        None => (vec![f64::NAN; p], None),
+        _ => (None, None),
+    };
+    let (dpi_dtheta, dpi_ds) = match (&e.policy_sensitivities, converged) {
+        (Some(r), true) => (
+            Some(r.dx_dtheta.chunks(p).map(<[f64]>::to_vec).collect()),
+            Some(r.dx_drhs.chunks(3).map(<[f64]>::to_vec).collect()),
+        ),
+        _ => (None, None),
     };
     Ok(SolveReport {
         status: format!("{:?}", e.status),
-        value: e.value,
-        u0: e.u0,
+        value: converged.then_some(e.value),
+        u0: converged.then_some(e.u0),
         iterations: e.iterations,
         solve_time_s: e.solve_time,
         gradient,
+        dpi_dtheta,
+        dpi_ds,
         hessian,
         hessian_kind: options.hessian.map(|h| match h {
             HessianKind::Exact => "exact",

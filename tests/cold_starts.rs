@@ -84,6 +84,7 @@ fn one_off_solves_off_the_reference_succeed() {
                     paper_hessian: false,
                     primal_dual: false,
                     exact_hessian: false,
+                    rows: false,
                 };
                 let e = ctl
                     .evaluate_one_off(&state, k0, None, Some(options))

@@ -156,6 +156,55 @@ fn report(case: &Case, scenario: &Scenario) -> Report {
         "{}: Schur Hessian {worst_schur:e}",
         case.name
     );
+    // The policy's sensitivities by the adjoint (two KKT solves) are the u_0 rows of
+    // dz*/dtheta, and d u_0 / d s matches finite differences of re-solves at moved states.
+    if case.action.is_none() {
+        let rows = base
+            .policy_sensitivities
+            .clone()
+            .unwrap_or_else(|| panic!("{}: {:?}", case.name, base.sensitivity_error));
+        let u0 = c.ocp().layout().variables[0].u;
+        let mut worst_rows = 0.0f64;
+        for j in 0..2 {
+            for i in 0..p {
+                let (x, y) = (s.dx_dtheta[(u0 + j) * p + i], rows.dx_dtheta[j * p + i]);
+                worst_rows = worst_rows.max((x - y).abs() / (1.0 + x.abs()));
+            }
+        }
+        let mut worst_ds = 0.0f64;
+        let h = 1e-5;
+        for i in 0..3 {
+            let moved = |d: f64| {
+                let mut st = case.state;
+                st[i] += d;
+                Case {
+                    name: case.name,
+                    state: st,
+                    k0: case.k0,
+                    theta: case.theta.clone(),
+                    action: None,
+                }
+            };
+            let ep = eval(&mut c, &moved(h), &case.theta, false);
+            let em = eval(&mut c, &moved(-h), &case.theta, false);
+            for j in 0..2 {
+                let fd = (ep.u0[j] - em.u0[j]) / (2.0 * h);
+                let an = rows.dx_drhs[j * 3 + i];
+                worst_ds = worst_ds.max((fd - an).abs() / (1.0 + an.abs()));
+            }
+        }
+        eprintln!(
+            "{}: adjoint dpi/dtheta against dz: {worst_rows:.1e}, dpi/ds against finite \
+             differences: {worst_ds:.1e}",
+            case.name
+        );
+        assert!(
+            worst_rows < 1e-8,
+            "{}: adjoint rows {worst_rows:e}",
+            case.name
+        );
+        assert!(worst_ds < 1e-5, "{}: dpi/ds {worst_ds:e}", case.name);
+    }
     let (mut worst_g, mut worst_pi, mut worst_h) = (0.0f64, 0.0f64, 0.0f64);
     let gscale = s.gradient.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     for i in 0..p {

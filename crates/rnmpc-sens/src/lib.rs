@@ -33,6 +33,6 @@ pub mod robust_ocp;
 pub mod sensitivity;
 
 pub use sensitivity::{
-    KKT_RESIDUAL_LIMIT, KktSource, ParameterDerivatives, ParametricNlp, SensitivityError,
-    SensitivityOptions, SensitivityResult, SensitivityWorkspace, compute,
+    KKT_RESIDUAL_LIMIT, KktSource, ParameterDerivatives, ParametricNlp, RowSensitivity,
+    SensitivityError, SensitivityOptions, SensitivityResult, SensitivityWorkspace, compute,
 };

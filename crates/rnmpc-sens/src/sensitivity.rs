@@ -54,6 +54,10 @@ pub struct SensitivityOptions {
     /// ([`Solver::kkt_schur_complement`]), about half the work of the columns of
     /// `dz*/dtheta`; with it, it is assembled from those columns.
     pub exact_hessian: bool,
+    /// Keep the final KKT system for the sensitivities of a few variables
+    /// ([`SensitivityWorkspace::rows_into`], e.g. a policy's first input), which solve
+    /// one column per variable instead of one per parameter.
+    pub rows: bool,
 }
 
 impl SensitivityOptions {
@@ -62,6 +66,7 @@ impl SensitivityOptions {
         paper_hessian: false,
         primal_dual: false,
         exact_hessian: false,
+        rows: false,
     };
 
     /// The gradient and both Hessians, without `dz*/dtheta` (what second-order LSTDQ
@@ -70,7 +75,13 @@ impl SensitivityOptions {
         paper_hessian: true,
         primal_dual: false,
         exact_hessian: true,
+        rows: false,
     };
+
+    /// Whether these options need the solver's final KKT system.
+    pub fn needs_final_system(&self) -> bool {
+        self.primal_dual || self.exact_hessian || self.rows
+    }
 }
 
 impl Default for SensitivityOptions {
@@ -80,6 +91,7 @@ impl Default for SensitivityOptions {
             paper_hessian: true,
             primal_dual: true,
             exact_hessian: true,
+            rows: true,
         }
     }
 }
@@ -125,6 +137,21 @@ impl SensitivityResult {
         let p = self.gradient.len();
         &self.dx_dtheta[i * p..(i + 1) * p]
     }
+}
+
+/// The sensitivities of selected variables ([`SensitivityWorkspace::rows_into`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RowSensitivity {
+    /// `dx_i*/dtheta` of each selected variable `i`, row-major `r x p`.
+    pub dx_dtheta: Vec<f64>,
+    /// `dx_i*/dc_j` of each selected variable `i` and selected constraint row `j`, where
+    /// `c_j` is a constant the row subtracts (`g_j(x) - c_j`, e.g. an initial state
+    /// `x_0 - s`), row-major `r x q`.
+    pub dx_drhs: Vec<f64>,
+    /// The backward error of the KKT solves.
+    pub kkt_residual: f64,
+    /// Which factorisation solved them.
+    pub kkt_source: KktSource,
 }
 
 /// Why sensitivities could not be computed.
@@ -182,6 +209,112 @@ fn zeroed(v: &mut Vec<f64>, len: usize) {
 }
 
 impl SensitivityWorkspace {
+    /// The sensitivities of the variables `variables` of the solver's last solution of
+    /// `problem`: `dx_i*/dtheta` and `dx_i*/dc_j` for the constants `c_j` subtracted by
+    /// the rows `rhs_rows` (see [`RowSensitivity`]), by the adjoint of the final KKT
+    /// system. `K` is symmetric, so with `Y = K^-1 [E; 0]` (`E` the unit columns of the
+    /// selected variables, `r` solves instead of `p`)
+    ///
+    /// ```text
+    ///   dx_i/dtheta = -Y_i' [L_x,theta ; g_theta],     dx_i/dc_j = (Y_i)_{g_j},
+    /// ```
+    ///
+    /// the second because `d(g_j - c_j)/dc_j = -1`. The solve needs the final KKT system
+    /// (a solve with [`SensitivityOptions::needs_final_system`]); when it is unavailable
+    /// or inaccurate, the equilibrated LU of [`crate::kkt`] solves instead.
+    ///
+    /// # Errors
+    /// As [`compute`]; an index out of range is [`SensitivityError::Kkt`] with
+    /// [`SolverError::DimensionMismatch`].
+    pub fn rows_into<P: ParametricNlp + ?Sized>(
+        &mut self,
+        solver: &mut Solver,
+        problem: &mut P,
+        variables: &[usize],
+        rhs_rows: &[usize],
+        out: &mut RowSensitivity,
+    ) -> Result<(), SensitivityError> {
+        let solution: &Solution = solver.solution();
+        if !solution.status.is_success() {
+            return Err(SensitivityError::NotConverged(solution.status));
+        }
+        let (n, m, p) = (
+            problem.num_variables(),
+            problem.num_constraints(),
+            problem.num_parameters(),
+        );
+        let r = variables.len();
+        if let Some(&bad) = variables
+            .iter()
+            .find(|&&i| i >= n)
+            .or_else(|| rhs_rows.iter().find(|&&j| j >= m))
+        {
+            return Err(SensitivityError::Kkt(SolverError::DimensionMismatch {
+                what: "selected variable or row index",
+                expected: n.max(m),
+                got: bad,
+            }));
+        }
+        self.x.clone_from(&solution.x);
+        self.lambda.clone_from(&solution.lambda);
+        problem.parameter_derivatives(&self.x, &self.lambda, &mut self.derivatives);
+        zeroed(&mut self.rhs_x, n * r);
+        zeroed(&mut self.rhs_g, m * r);
+        for (c, &i) in variables.iter().enumerate() {
+            self.rhs_x[i * r + c] = 1.0;
+        }
+        out.kkt_source = KktSource::Solver;
+        let first = if self.own_kkt_only {
+            Err(SolverError::KktUnavailable("not requested"))
+        } else {
+            solver.solve_kkt_columns(&mut self.rhs_x, &mut self.rhs_g, r, KKT_REFINEMENT_TARGET)
+        };
+        out.kkt_residual = match first {
+            Ok(res) if res <= KKT_RESIDUAL_LIMIT => res,
+            Ok(_) | Err(SolverError::KktUnavailable(_)) => {
+                let k =
+                    OwnKkt::new(problem, solver.solution()).ok_or(SensitivityError::Singular)?;
+                out.kkt_source = KktSource::Equilibrated;
+                let (mut cx, mut cg) = (vec![0.0; n], vec![0.0; m]);
+                let mut worst = 0.0f64;
+                for (c, &i) in variables.iter().enumerate() {
+                    cx.fill(0.0);
+                    cg.fill(0.0);
+                    cx[i] = 1.0;
+                    worst = worst.max(k.solve(&mut cx, &mut cg));
+                    for j in 0..n {
+                        self.rhs_x[j * r + c] = cx[j];
+                    }
+                    for j in 0..m {
+                        self.rhs_g[j * r + c] = cg[j];
+                    }
+                }
+                worst
+            }
+            Err(other) => return Err(other.into()),
+        };
+        let (yx, yg) = (&self.rhs_x, &self.rhs_g);
+        zeroed(&mut out.dx_dtheta, r * p);
+        for &(j, t, v) in &self.derivatives.mixed {
+            for c in 0..r {
+                out.dx_dtheta[c * p + t] -= yx[j * r + c] * v;
+            }
+        }
+        for &(row, t, v) in &self.derivatives.constraints {
+            for c in 0..r {
+                out.dx_dtheta[c * p + t] -= yg[row * r + c] * v;
+            }
+        }
+        let q = rhs_rows.len();
+        zeroed(&mut out.dx_drhs, r * q);
+        for c in 0..r {
+            for (k, &row) in rhs_rows.iter().enumerate() {
+                out.dx_drhs[c * q + k] = yg[row * r + c];
+            }
+        }
+        Ok(())
+    }
+
     /// An empty workspace (buffers are sized by the first call).
     pub fn new() -> Self {
         Self::default()
