@@ -362,6 +362,21 @@ pub fn scheme_name(scheme: Scheme) -> &'static str {
     }
 }
 
+/// A rayon pool of `jobs` threads (`None`: one per core).
+///
+/// # Errors
+/// [`AppError::Argument`] naming `--jobs` when the pool cannot be built.
+pub fn thread_pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, AppError> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(j) = jobs {
+        pool = pool.num_threads(j.max(1));
+    }
+    pool.build().map_err(|e| AppError::Argument {
+        argument: "--jobs".into(),
+        reason: e.to_string(),
+    })
+}
+
 /// Options of [`evaluate`].
 #[derive(Debug, Clone)]
 pub struct EvaluationOptions {
@@ -430,14 +445,7 @@ pub fn evaluate(
     );
     bar.set_prefix("evaluation");
     bar.set_message(jobs.len().to_string());
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(j) = options.jobs {
-        pool = pool.num_threads(j.max(1));
-    }
-    let pool = pool.build().map_err(|e| AppError::Argument {
-        argument: "--jobs".into(),
-        reason: e.to_string(),
-    })?;
+    let pool = thread_pool(options.jobs)?;
     let results: Vec<Result<SeedOutcome, AppError>> = pool.install(|| {
         jobs.par_iter()
             .with_max_len(1)

@@ -141,25 +141,10 @@ impl QApproximator for RobotQ {
 
     fn evaluate_v(&mut self, state: &[f64]) -> Result<ValueEvaluation, EvaluationFailure> {
         let (s, k) = Self::split(state);
-        let opts = Some(SensitivityOptions::GRADIENT);
-        let mut e = self
+        let e = self
             .controller
-            .evaluate_v(&s, k, Start::Warm, opts)
+            .evaluate_v_with_retries(&s, k, Some(SensitivityOptions::GRADIENT))
             .map_err(|e| EvaluationFailure::new(e.to_string()))?;
-        if !e.status.is_success() {
-            // As in the closed loop: primal-only from the last good solution, shifted.
-            e = self
-                .controller
-                .evaluate_v(&s, k, Start::WarmPrimal, opts)
-                .map_err(|e| EvaluationFailure::new(e.to_string()))?;
-        }
-        if !e.status.is_success() {
-            // The one-off ladder: a cold start, then warm solves along the reference.
-            e = self
-                .controller
-                .evaluate_one_off(&s, k, None, opts)
-                .map_err(|e| EvaluationFailure::new(e.to_string()))?;
-        }
         match e.sensitivities {
             Some(sens) if e.status.is_success() => Ok(ValueEvaluation {
                 value: e.value,

@@ -343,6 +343,29 @@ impl MpcController {
         solve_workspace(w, k0, mode, sensitivities)
     }
 
+    /// `V(s)` by the learners' ladder: warm from the previous solution, then primal-only
+    /// from the last good one ([`Start::WarmPrimal`], as the closed loop retries), then
+    /// [`MpcController::evaluate_one_off`] (a cold start, the continuation in `eps`,
+    /// warm solves along the reference). The returned evaluation is the last attempt's.
+    ///
+    /// # Errors
+    /// [`MpcError`] for bad data (a solve failing on every rung is a status).
+    pub fn evaluate_v_with_retries(
+        &mut self,
+        state: &[f64; 3],
+        k0: usize,
+        sensitivities: Option<SensitivityOptions>,
+    ) -> Result<Evaluation, MpcError> {
+        let mut e = self.evaluate_v(state, k0, Start::Warm, sensitivities)?;
+        if !e.status.is_success() {
+            e = self.evaluate_v(state, k0, Start::WarmPrimal, sensitivities)?;
+        }
+        if !e.status.is_success() {
+            e = self.evaluate_one_off(state, k0, None, sensitivities)?;
+        }
+        Ok(e)
+    }
+
     /// Solves `Q(s, a)` at reference index `k0`. With [`Start::Warm`] it starts from the
     /// last `V` solution at the same `(s, k0)` (the same NLP but for the fixed `u_0`).
     ///

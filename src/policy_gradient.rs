@@ -39,7 +39,7 @@ use crate::AppError;
 use crate::closed_loop::FallbackPlan;
 use crate::features::{RobotFeatures, tie_map, tracking_error};
 use crate::learn::robot_constraints;
-use crate::mpc::{Evaluation, MpcController, Start, closed_loop_settings};
+use crate::mpc::{Evaluation, MpcController, closed_loop_settings};
 
 /// The noise features of [`RobotPolicy`]: the disturbance `d` that explains the
 /// transition under the MPC model (3), its products `d_i d_j` (6), and `e_i d_j` with the
@@ -97,25 +97,9 @@ impl RobotPolicy {
     }
 
     fn solve(&mut self, s: &[f64; 3], k: usize) -> Result<Evaluation, EvaluationFailure> {
-        let opts = Some(POLICY_SENSITIVITIES);
-        let err = |e: crate::mpc::MpcError| EvaluationFailure::new(e.to_string());
-        let mut e = self
-            .controller
-            .evaluate_v(s, k, Start::Warm, opts)
-            .map_err(err)?;
-        if !e.status.is_success() {
-            e = self
-                .controller
-                .evaluate_v(s, k, Start::WarmPrimal, opts)
-                .map_err(err)?;
-        }
-        if !e.status.is_success() {
-            e = self
-                .controller
-                .evaluate_one_off(s, k, None, opts)
-                .map_err(err)?;
-        }
-        Ok(e)
+        self.controller
+            .evaluate_v_with_retries(s, k, Some(POLICY_SENSITIVITIES))
+            .map_err(|e| EvaluationFailure::new(e.to_string()))
     }
 }
 

@@ -261,55 +261,49 @@ fn learning_job(
     bar: &ProgressBar,
 ) -> Result<(RunData, LearnerOutcome), AppError> {
     let clock = Instant::now();
-    let kind = RunKind::Learning(method);
+    // A learning run's steps, with its solve counts (`q`, `q_failed`: the `Q` solves).
+    let run_data = |steps: Vec<StepRecord>,
+                    laps: Vec<LapSummary>,
+                    step_times: Vec<f64>,
+                    solved: Vec<bool>,
+                    solves: SolveCounts| RunData {
+        kind: RunKind::Learning(method),
+        seed: scenario.seeds.base,
+        iterations: vec![0; steps.len()],
+        steps,
+        laps,
+        step_times,
+        solved,
+        solves,
+        predictions: Vec::new(),
+        wall_time: 0.0,
+    };
     let (run, updates, theta) = match method {
         LearningMethod::Lstdq => {
             let r = run_learning(scenario, &options.learning, &mut |_| Ok(()), &mut |_| {
                 bar.inc(1)
             })?;
-            let steps = r.steps.len();
-            let run = RunData {
-                kind,
-                seed: scenario.seeds.base,
-                steps: r.steps,
-                laps: r.laps,
-                step_times: r.step_times,
-                iterations: vec![0; steps],
-                solved: r.policy_ok,
-                solves: SolveCounts {
-                    policy: r.policy_solves,
-                    policy_failed: r.policy_failed_solves,
-                    q: r.q_solves,
-                    q_failed: r.q_failed_solves,
-                    dropped: r.dropped,
-                },
-                predictions: Vec::new(),
-                wall_time: 0.0,
+            let solves = SolveCounts {
+                policy: r.policy_solves,
+                policy_failed: r.policy_failed_solves,
+                q: r.q_solves,
+                q_failed: r.q_failed_solves,
+                dropped: r.dropped,
             };
+            let run = run_data(r.steps, r.laps, r.step_times, r.policy_ok, solves);
             (run, r.updates, r.theta)
         }
         LearningMethod::Dpg => {
             let r = run_dpg(scenario, &options.dpg, &mut |_| Ok(()), &mut |_| bar.inc(1))?;
-            let steps = r.steps.len();
-            let run = RunData {
-                kind,
-                seed: scenario.seeds.base,
-                steps: r.steps,
-                laps: r.laps,
-                step_times: r.step_times,
-                iterations: vec![0; steps],
-                solved: r.policy_ok,
-                solves: SolveCounts {
-                    policy: r.policy_solves,
-                    policy_failed: r.policy_failed_solves,
-                    q: 0,
-                    q_failed: 0,
-                    dropped: r.dropped,
-                },
-                predictions: Vec::new(),
-                wall_time: 0.0,
+            let solves = SolveCounts {
+                policy: r.policy_solves,
+                policy_failed: r.policy_failed_solves,
+                q: 0,
+                q_failed: 0,
+                dropped: r.dropped,
             };
             let updates = r.updates.iter().map(as_update_report).collect();
+            let run = run_data(r.steps, r.laps, r.step_times, r.policy_ok, solves);
             (run, updates, r.theta)
         }
     };
@@ -351,14 +345,7 @@ pub fn run_study(options: &StudyOptions) -> Result<Study, AppError> {
         });
     }
     let clock = Instant::now();
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(j) = options.jobs {
-        pool = pool.num_threads(j.max(1));
-    }
-    let pool = pool.build().map_err(|e| AppError::Argument {
-        argument: "--jobs".into(),
-        reason: e.to_string(),
-    })?;
+    let pool = crate::evaluate::thread_pool(options.jobs)?;
     let steps = options
         .laps
         .checked_mul(options.scenario.reference.lap_steps)
