@@ -179,8 +179,8 @@ pub fn run_scheme_observed(
     let mut controller = MpcController::new(scenario, scheme, settings)?;
     let reference = scenario.figure_eight();
     let mut fallbacks = FallbackCounts::default();
-    let mut solve_times = Vec::with_capacity(steps);
-    let mut iterations = Vec::with_capacity(steps);
+    let mut solve_times = Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(steps));
+    let mut iterations = Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(steps));
     let mut plan = FallbackPlan::default();
     let mut error: Option<MpcError> = None;
     let out = run(scenario, steps, |k, s| {

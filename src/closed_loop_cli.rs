@@ -30,6 +30,24 @@ pub struct ClosedLoopOptions {
     pub theta: Option<PathBuf>,
 }
 
+/// A step count given on the command line: at least 1, at most
+/// [`wmr_sim::closed_loop::MAX_RUN_STEPS`].
+///
+/// # Errors
+/// [`AppError::Argument`] naming `argument`.
+pub fn check_steps(argument: &str, steps: usize) -> Result<(), AppError> {
+    let max = wmr_sim::closed_loop::MAX_RUN_STEPS;
+    if steps == 0 || steps > max {
+        return Err(AppError::Argument {
+            argument: argument.into(),
+            reason: format!(
+                "must be between 1 and {max} (a run keeps every step in memory), got {steps}"
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Percentile `q` in `[0, 1]` of sorted values (nearest rank).
 pub fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
@@ -53,12 +71,7 @@ pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
         scenario.theta = wmr_sim::scenario::ThetaSpec::from_canonical(scenario.horizon, &theta)?;
     }
     let steps = options.steps.unwrap_or(scenario.reference.lap_steps);
-    if steps == 0 {
-        return Err(AppError::Argument {
-            argument: "--steps".into(),
-            reason: "must be at least 1".into(),
-        });
-    }
+    check_steps("--steps", steps)?;
     let r = run_scheme(&scenario, options.scheme, &closed_loop_settings(), steps)?;
     if let Some(path) = &options.csv {
         std::fs::write(path, trajectory_csv(&r.run)).map_err(|source| AppError::Write {

@@ -504,10 +504,10 @@ pub fn run_learning_resumable(
     }
     let remaining = steps - first_step;
     let mut run = LearningRun {
-        steps: Vec::with_capacity(remaining),
+        steps: Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(remaining)),
         laps: Vec::new(),
-        step_times: Vec::with_capacity(remaining),
-        policy_ok: Vec::with_capacity(remaining),
+        step_times: Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(remaining)),
+        policy_ok: Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(remaining)),
         updates: Vec::new(),
         dropped: 0,
         policy_failures,
@@ -858,6 +858,16 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
     }
     if let Some(c) = &resume {
         c.check_compatible(&scenario, &config)?;
+    }
+    crate::closed_loop_cli::check_steps("--transitions", config.transitions)?;
+    if config.transitions < scenario.learning.batch_size {
+        return Err(AppError::Argument {
+            argument: "--transitions".into(),
+            reason: format!(
+                "{} transitions make no update (a batch is {})",
+                config.transitions, scenario.learning.batch_size
+            ),
+        });
     }
     std::fs::create_dir_all(&options.out).map_err(|source| AppError::Write {
         path: options.out.display().to_string(),

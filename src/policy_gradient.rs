@@ -333,10 +333,10 @@ pub fn run_dpg(
     let mut plan = FallbackPlan::default();
     let steps = config.transitions;
     let mut run = DpgRun {
-        steps: Vec::with_capacity(steps),
+        steps: Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(steps)),
         laps: Vec::new(),
-        step_times: Vec::with_capacity(steps),
-        policy_ok: Vec::with_capacity(steps),
+        step_times: Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(steps)),
+        policy_ok: Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(steps)),
         updates: Vec::new(),
         dropped: 0,
         policy_failures: 0,
@@ -531,6 +531,16 @@ pub fn learn_dpg(
     }
     if let Some(path) = &options.theta {
         config.theta = Some(crate::solve::read_theta(path, scenario.horizon)?);
+    }
+    crate::closed_loop_cli::check_steps("--transitions", config.transitions)?;
+    if config.transitions < config.settings.batch_size {
+        return Err(AppError::Argument {
+            argument: "--transitions".into(),
+            reason: format!(
+                "{} transitions make no update (a batch of the policy gradient is {})",
+                config.transitions, config.settings.batch_size
+            ),
+        });
     }
     std::fs::create_dir_all(&options.out).map_err(|source| AppError::Write {
         path: options.out.display().to_string(),

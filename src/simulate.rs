@@ -36,6 +36,10 @@ pub fn simulate(options: &SimulateOptions) -> Result<String, AppError> {
             });
         }
         scenario.laps = laps;
+        scenario.validate().map_err(|e| AppError::Argument {
+            argument: "--laps".into(),
+            reason: e.to_string(),
+        })?;
     }
     if let Some(seed) = options.seed {
         scenario.seeds.base = seed;

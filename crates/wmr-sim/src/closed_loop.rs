@@ -10,6 +10,18 @@
 use crate::Scenario;
 use crate::laps::{LapRecorder, LapSummary};
 
+/// The most steps a run may have: a run keeps every step in memory (a
+/// [`StepRecord`] and, in the application, its solve statistics: about 100 bytes a step,
+/// so 5 GB at this limit). Longer runs are refused with an error naming the count.
+pub const MAX_RUN_STEPS: usize = 50_000_000;
+
+/// The capacity reserved up front for a run of `steps` steps: at most a lap's worth
+/// of thousands, so that a long run grows its buffers as it goes rather than asking for
+/// all its memory at the start.
+pub fn initial_capacity(steps: usize) -> usize {
+    steps.min(1 << 16)
+}
+
 /// One simulated step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepRecord {
@@ -49,7 +61,7 @@ where
     let mut plant = scenario.plant();
     let mut laps = LapRecorder::new(scenario.reference.lap_steps);
     let mut x = scenario.initial_state;
-    let mut records = Vec::with_capacity(steps);
+    let mut records = Vec::with_capacity(initial_capacity(steps));
     for k in 0..steps {
         let a = controller(k, &x);
         let (x_ref, u_ref) = (reference.state(k), reference.input(k));

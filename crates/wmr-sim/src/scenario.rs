@@ -612,6 +612,25 @@ impl Scenario {
         if r.lap_steps == 0 {
             return Err(invalid("reference.lap_steps", "must be at least 1"));
         }
+        let max = crate::closed_loop::MAX_RUN_STEPS;
+        if self.laps.checked_mul(r.lap_steps).is_none_or(|n| n > max) {
+            return Err(invalid(
+                "laps",
+                format!(
+                    "{} laps of {} steps exceed the {max} steps a run may have",
+                    self.laps, r.lap_steps
+                ),
+            ));
+        }
+        if self.learning.transitions > max {
+            return Err(invalid(
+                "learning.transitions",
+                format!(
+                    "{} exceeds the {max} steps a run may have",
+                    self.learning.transitions
+                ),
+            ));
+        }
 
         if self.obstacles.is_empty() {
             return Err(invalid("obstacles", "must hold at least one obstacle"));
@@ -819,8 +838,9 @@ impl Scenario {
         Plant::new(self.sampling_time, self.noise_levels(), self.seeds.base)
     }
 
-    /// Steps of a closed-loop run: `laps * lap_steps`.
+    /// Steps of a closed-loop run: `laps * lap_steps` (saturating; [`Scenario::validate`]
+    /// keeps it at most [`crate::closed_loop::MAX_RUN_STEPS`]).
     pub fn total_steps(&self) -> usize {
-        self.laps * self.reference.lap_steps
+        self.laps.saturating_mul(self.reference.lap_steps)
     }
 }
