@@ -248,6 +248,7 @@ impl DpgConfig {
                 max_policy_change: g.max_policy_change,
                 trace_decay: g.trace_decay,
                 critic_memory: g.critic_memory,
+                shrinkage: g.shrinkage,
                 ..DpgSettings::default()
             },
             ties: g.ties,

@@ -92,6 +92,12 @@ pub struct DpgSettings {
     pub trace_decay: f64,
     /// Natural or plain gradient.
     pub gradient: GradientKind,
+    /// Shrink the step by the evidence for it: with `T^2 = w' C_w^+ w` (Hotelling's
+    /// statistic of the critic's `w`, `C_w` its covariance from the LSTD sandwich
+    /// `sigma^2 A^-1 (sum z z') A^-T`, `r` its rank), the step is multiplied by
+    /// `max(0, 1 - r / T^2)` (positive-part James-Stein): a gradient the batch cannot
+    /// tell from noise gets no step.
+    pub shrinkage: bool,
     /// Trust region: `sqrt(d' F d)`, the predicted root mean square change of the action,
     /// at most this (`None`: no limit).
     pub max_policy_change: Option<f64>,
@@ -117,6 +123,7 @@ impl Default for DpgSettings {
             critic_memory: 0.0,
             trace_decay: 0.0,
             gradient: GradientKind::Natural,
+            shrinkage: false,
             max_policy_change: None,
             max_step_norm: None,
             constraints: StepConstraints::none(),
@@ -217,6 +224,11 @@ pub struct DpgUpdateReport {
     pub raw_step: Vec<f64>,
     /// The factor the trust regions scaled the raw step by (1: none).
     pub trust_region_scale: f64,
+    /// Hotelling's `T^2` of `w` and the rank `r` of its covariance (see
+    /// [`DpgSettings::shrinkage`]; computed in every update).
+    pub evidence: (f64, usize),
+    /// The shrinkage factor applied to the step (1 without shrinkage).
+    pub shrinkage: f64,
     /// `sqrt(d' F d)` of the limited step (before the projection).
     pub policy_change: f64,
     /// The projection of the limited step.
@@ -252,6 +264,9 @@ struct Statistics {
     squares: Vec<f64>,
     /// `sum (phi - gamma phi+)(phi - gamma phi+)'`.
     tt: Vec<f64>,
+    /// `sum z z'` of the trace (the instruments' second moment, for the covariance of
+    /// the critic's solution).
+    zz: Vec<f64>,
     /// `sum (phi - gamma phi+) L`.
     tl: Vec<f64>,
     /// `sum L`, `sum L^2`.
@@ -276,6 +291,7 @@ impl Statistics {
             b: vec![0.0; d],
             squares: vec![0.0; d],
             tt: vec![0.0; d * d],
+            zz: vec![0.0; d * d],
             tl: vec![0.0; d],
             l1: 0.0,
             l2: 0.0,
@@ -292,6 +308,7 @@ impl Statistics {
             &mut self.b,
             &mut self.squares,
             &mut self.tt,
+            &mut self.zz,
             &mut self.tl,
             &mut self.fisher,
         ] {
@@ -338,6 +355,10 @@ impl Statistics {
                 let row = &mut self.a[i * d..(i + 1) * d];
                 for (r, tj) in row.iter_mut().zip(&t) {
                     *r += zi * tj;
+                }
+                let row = &mut self.zz[i * d..(i + 1) * d];
+                for (r, zj) in row.iter_mut().zip(&self.trace) {
+                    *r += zi * zj;
                 }
             }
             if ti != 0.0 {
@@ -706,7 +727,27 @@ impl<A: PolicyApproximator> DpgLearner<A> {
         let fw: Vec<f64> = (0..p)
             .map(|i| (0..p).map(|j| fisher[i * p + j] * w[j]).sum())
             .collect();
-        let alpha = self.step_size;
+        // The critic's TD residual: E[(L - t'z)^2] from the second moments.
+        let mut quad_t = 0.0;
+        for i in 0..d {
+            for j in 0..d {
+                quad_t += z[i] * st.tt[i * d + j] * z[j];
+            }
+        }
+        let cross: f64 = z.iter().zip(&st.tl).map(|(a, b)| a * b).sum();
+        let rms_td = ((st.l2 - 2.0 * cross + quad_t) / n).max(0.0).sqrt();
+        let evidence = self.evidence(&a_hat, &scale, rms_td, p)?;
+        let shrinkage = if self.settings.shrinkage {
+            let (t2, r) = evidence;
+            if t2 > 0.0 {
+                (1.0 - r as f64 / t2).max(0.0)
+            } else {
+                0.0
+            }
+        } else {
+            1.0
+        };
+        let alpha = self.step_size * shrinkage;
         let raw: Vec<f64> = match self.settings.gradient {
             GradientKind::Natural => w.iter().map(|x| -alpha * x).collect(),
             GradientKind::Vanilla => fw.iter().map(|x| -alpha * x).collect(),
@@ -753,15 +794,6 @@ impl<A: PolicyApproximator> DpgLearner<A> {
             .map(|(t, s)| t + s)
             .collect();
         check_finite("updated parameters", &theta_after)?;
-        // The critic's TD residual: E[(L - t'z)^2] from the second moments.
-        let mut quad_t = 0.0;
-        for i in 0..d {
-            for j in 0..d {
-                quad_t += z[i] * st.tt[i * d + j] * z[j];
-            }
-        }
-        let cross: f64 = z.iter().zip(&st.tl).map(|(a, b)| a * b).sum();
-        let rms_td = ((st.l2 - 2.0 * cross + quad_t) / n).max(0.0).sqrt();
         let mean_l = st.l1 / n;
         let cost_spread = (st.l2 / n - mean_l * mean_l).max(0.0).sqrt();
         self.approx.set_parameters(&theta_after)?;
@@ -778,6 +810,8 @@ impl<A: PolicyApproximator> DpgLearner<A> {
             step_size: alpha,
             raw_step: raw,
             trust_region_scale: factor,
+            evidence,
+            shrinkage,
             policy_change,
             projection,
             rms_td_error: rms_td,
@@ -794,6 +828,53 @@ impl<A: PolicyApproximator> DpgLearner<A> {
         self.exploration_scale *= self.settings.exploration_decay;
         self.write_log(&report);
         Ok(report)
+    }
+
+    /// Hotelling's `T^2` of the critic's `w` and the rank of its covariance, in the
+    /// equilibrated coordinates of the update (`a_hat` the regularised system, `scale`
+    /// the features' scales, `sigma` the TD residual's root mean square).
+    fn evidence(
+        &self,
+        a_hat: &[f64],
+        scale: &[f64],
+        sigma: f64,
+        p: usize,
+    ) -> Result<(f64, usize), LstdqError> {
+        let st = &self.stats;
+        let d = scale.len();
+        let n = st.weight;
+        if p == 0 || sigma.is_nan() || sigma <= 0.0 || n.is_nan() || n <= 0.0 {
+            return Ok((0.0, 0));
+        }
+        let a_inv = crate::dense::pseudo_inverse(a_hat, d, 1e-12)?;
+        // G = (1/n) D^-1 (sum z z') D^-1; C = sigma^2 / n A^-1 G A^-T.
+        let g: Vec<f64> = (0..d * d)
+            .map(|k| st.zz[k] / (n * scale[k / d] * scale[k % d]))
+            .collect();
+        let ag = crate::dense::matmul(&a_inv, &g, d, d, d);
+        let a_inv_t = crate::dense::transpose(&a_inv, d, d);
+        let c = crate::dense::matmul(&ag, &a_inv_t, d, d, d);
+        let f = sigma * sigma / n;
+        let c_w: Vec<f64> = (0..p * p).map(|k| f * c[(k / p) * d + k % p]).collect();
+        // w in the same coordinates: the equilibrated solution's first p entries.
+        let w_hat: Vec<f64> = (0..p)
+            .map(|i| {
+                (0..d)
+                    .map(|j| a_inv[i * d + j] * st.b[j] / (n * scale[j]))
+                    .sum::<f64>()
+            })
+            .collect();
+        let c_inv = crate::dense::pseudo_inverse(&c_w, p, 1e-10)?;
+        let mut t2 = 0.0;
+        for i in 0..p {
+            for j in 0..p {
+                t2 += w_hat[i] * c_inv[i * p + j] * w_hat[j];
+            }
+        }
+        let sv = crate::dense::sym_eigenvalues(&c_w, p)?;
+        let top = sv.iter().copied().fold(0.0f64, f64::max);
+        let rank = sv.iter().filter(|&&v| v > 1e-10 * top).count();
+        Ok((t2, rank))
     }
 
     fn write_log(&mut self, r: &DpgUpdateReport) {

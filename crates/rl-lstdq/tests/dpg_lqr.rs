@@ -119,3 +119,61 @@ fn record_without_an_action_is_an_error() {
     let policy = LinearPolicy::new(2, 1, 0.9, &[0.0, 0.0]).unwrap();
     assert!(DpgLearner::new(policy, bad).is_err());
 }
+
+/// At the optimal gain the gradient is zero: the critic's `w` is noise, and the
+/// shrinkage takes away most of the step it would otherwise make. Away from it the
+/// evidence is overwhelming and the step is kept.
+#[test]
+fn shrinkage_stops_steps_the_data_do_not_support() {
+    let lqr = problem();
+    let truth = lqr.solve().unwrap().gain;
+    let run = |gain: &[f64], shrinkage: bool| {
+        let policy = LinearPolicy::new(2, 1, 0.9, gain).unwrap();
+        let settings = DpgSettings {
+            batch_size: 400,
+            exploration_std: vec![0.3],
+            seed: 11,
+            damping: 0.0,
+            shrinkage,
+            ..DpgSettings::default()
+        };
+        let mut learner = DpgLearner::new(policy, settings).unwrap();
+        let mut rng = ChaCha20Rng::seed_from_u64(11);
+        let start = Normal::new(0.0, 1.0).unwrap();
+        let noise = Normal::new(0.0, 1e-2).unwrap();
+        let mut x = vec![start.sample(&mut rng), start.sample(&mut rng)];
+        let mut t = 0;
+        while !learner.batch_is_full() {
+            let mut u = [0.0];
+            learner.act(&x, &mut u).unwrap().unwrap();
+            let cost = lqr.stage_cost(&x, &u).unwrap();
+            let w = [noise.sample(&mut rng), noise.sample(&mut rng)];
+            let next = lqr.next_state(&x, &u, &w).unwrap();
+            learner.record(cost, &next).unwrap();
+            t += 1;
+            x = if t % 50 == 0 {
+                vec![start.sample(&mut rng), start.sample(&mut rng)]
+            } else {
+                next
+            };
+        }
+        learner.update().unwrap()
+    };
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let (plain, shrunk) = (run(&truth, false), run(&truth, true));
+    assert_eq!(plain.shrinkage, 1.0);
+    assert!(
+        norm(&shrunk.projection.step_after) < 0.5 * norm(&plain.projection.step_after),
+        "at the optimum: shrinkage {} (T^2 {:?})",
+        shrunk.shrinkage,
+        shrunk.evidence
+    );
+    let far: Vec<f64> = truth.iter().map(|k| 0.5 * k).collect();
+    let shrunk = run(&far, true);
+    assert!(
+        shrunk.shrinkage > 0.9,
+        "far from it: {} ({:?})",
+        shrunk.shrinkage,
+        shrunk.evidence
+    );
+}

@@ -380,6 +380,10 @@ pub struct DpgSpec {
     pub harmonics: usize,
     /// Groups of `theta` learned as one parameter.
     pub ties: ParameterTies,
+    /// Shrink each step by the evidence for it (Hotelling's statistic of the critic's
+    /// `w`, positive-part James-Stein; `rl_lstdq::DpgSettings::shrinkage`).
+    #[serde(default)]
+    pub shrinkage: bool,
 }
 
 impl Default for DpgSpec {
@@ -403,6 +407,7 @@ impl Default for DpgSpec {
                 shared_dbar: true,
                 shared_sigma: false,
             },
+            shrinkage: false,
         }
     }
 }
