@@ -14,36 +14,10 @@
 //! quantile is computed from the distribution function
 //! `P(T <= t) = 1 - I_{nu / (nu + t^2)}(nu / 2, 1 / 2) / 2` (`t >= 0`), with the
 //! regularised incomplete beta function `I_x(a, b)` by its continued fraction (modified
-//! Lentz) and `ln Gamma` by Lanczos' approximation (g = 7, 9 terms, about 15 digits), and
-//! inverted by bisection to a relative `1e-12`.
+//! Lentz) and `ln Gamma` of `rnmpc_model::special`, and inverted by bisection to a
+//! relative `1e-12`.
 
-/// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, n = 9).
-fn ln_gamma(x: f64) -> f64 {
-    const G: f64 = 7.0;
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        // Reflection: Gamma(x) Gamma(1 - x) = pi / sin(pi x).
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + G + 0.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-}
+use rnmpc_model::special::ln_gamma;
 
 /// The continued fraction of `I_x(a, b)` (modified Lentz).
 fn beta_continued_fraction(a: f64, b: f64, x: f64) -> f64 {

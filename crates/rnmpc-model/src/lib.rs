@@ -28,6 +28,7 @@ pub mod model;
 pub mod obstacles;
 pub mod rk4;
 pub mod scalar;
+pub mod special;
 pub mod tracking;
 pub mod unicycle;
 

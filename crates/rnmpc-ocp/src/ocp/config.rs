@@ -52,33 +52,9 @@ fn regularized_lower_gamma(a: f64, x: f64) -> f64 {
         sum += term;
         k += 1.0;
     }
-    (sum.ln() + a * x.ln() - x - ln_gamma(a)).exp().min(1.0)
-}
-
-/// `ln Gamma(a)` for `a > 0` (Lanczos, g = 7, 9 terms; ~1e-15 relative).
-fn ln_gamma(a: f64) -> f64 {
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if a < 0.5 {
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * a).sin()).ln() - ln_gamma(1.0 - a);
-    }
-    let a = a - 1.0;
-    let mut s = C[0];
-    for (i, c) in C.iter().enumerate().skip(1) {
-        s += c / (a + i as f64);
-    }
-    let t = a + 7.5;
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (a + 0.5) * t.ln() - t + s.ln()
+    (sum.ln() + a * x.ln() - x - rnmpc_model::special::ln_gamma(a))
+        .exp()
+        .min(1.0)
 }
 
 /// The feedback gain `K_k` used in the covariance propagation.
@@ -272,6 +248,6 @@ mod tests {
         // Closed form for n = 3: erf(sqrt(q/2)) - sqrt(2q/pi) exp(-q/2), q = 1: 0.198748.
         let p = regularized_lower_gamma(1.5, 0.5);
         assert!((p - 0.198_748_043).abs() < 1e-8, "{p}");
-        assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-13);
+        assert!((rnmpc_model::special::ln_gamma(5.0) - 24f64.ln()).abs() < 1e-13);
     }
 }
