@@ -265,11 +265,19 @@ pub fn robot_constraints(layout: &rnmpc_ocp::ocp::ThetaLayout) -> StepConstraint
     }
 }
 
+/// Writes `text` to `path` atomically: into a temporary file beside it, then renamed
+/// over it, so that a run killed at any moment leaves the old file or the new one, never
+/// a truncated one.
 pub(crate) fn write(path: &Path, text: &str) -> Result<(), AppError> {
-    std::fs::write(path, text).map_err(|source| AppError::Write {
+    let err = |source| AppError::Write {
         path: path.display().to_string(),
         source,
-    })
+    };
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, text).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(err)
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -896,14 +904,18 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
                 &options.out.join(format!("theta_{number:03}.ron")),
                 &theta_ron(horizon, &report.theta_after)?,
             )?;
+            // The rows before the checkpoint: a checkpoint never exists without the
+            // learning.csv rows its resume needs.
+            csv.push_str(&learning_csv_row(number, report));
+            write(&options.out.join("learning.csv"), &csv)?;
             let mut checkpoint = checkpoint.clone();
             checkpoint.first_update = first_update;
             checkpoint.write(&options.out.join(format!("checkpoint_{number:03}.ron")))?;
-            csv.push_str(&learning_csv_row(number, report));
-            write(&options.out.join("learning.csv"), &csv)?;
             if options.progress {
                 let c = &report.conditioning;
-                eprintln!(
+                // A closed stderr (`2>&1 | head`) must not stop the run.
+                let _ = writeln!(
+                    std::io::stderr(),
                     "[learn] update {number}: {} transitions ({} dropped), mean TD {:.4e}, \
                  cond {:.2e} (rank {}), |F| {:.3e} -> {:.3e}",
                     report.transitions_used,
@@ -919,7 +931,8 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
             Ok(())
         };
     if resume.is_some() && options.progress {
-        eprintln!(
+        let _ = writeln!(
+            std::io::stderr(),
             "[learn] resuming at step {} after update {}",
             resume.as_ref().map_or(0, |c| c.step),
             first_update + resume.as_ref().map_or(0, |c| c.learner.updates) - 1
