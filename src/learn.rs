@@ -51,7 +51,6 @@ use crate::mpc::{Evaluation, MpcController, Start, closed_loop_settings};
 #[derive(Debug)]
 pub struct RobotQ {
     controller: MpcController,
-    theta: Vec<f64>,
     lower: [f64; 2],
     upper: [f64; 2],
     discount: f64,
@@ -67,7 +66,6 @@ impl RobotQ {
     pub fn new(scenario: &Scenario) -> Result<Self, AppError> {
         let controller = MpcController::new(scenario, Scheme::Robust, &closed_loop_settings())?;
         Ok(Self {
-            theta: controller.theta().to_vec(),
             controller,
             lower: scenario.input_bounds.lower,
             upper: scenario.input_bounds.upper,
@@ -100,7 +98,7 @@ impl RobotQ {
 
 impl QApproximator for RobotQ {
     fn num_parameters(&self) -> usize {
-        self.theta.len()
+        self.controller.theta().len()
     }
 
     fn state_dim(&self) -> usize {
@@ -112,14 +110,13 @@ impl QApproximator for RobotQ {
     }
 
     fn parameters(&self) -> &[f64] {
-        &self.theta
+        self.controller.theta()
     }
 
     fn set_parameters(&mut self, theta: &[f64]) -> Result<(), ParameterError> {
         self.controller
             .set_theta(theta)
             .map_err(|e| ParameterError::Rejected(e.to_string()))?;
-        self.theta.copy_from_slice(theta);
         Ok(())
     }
 

@@ -59,7 +59,6 @@ const POLICY_SENSITIVITIES: SensitivityOptions = SensitivityOptions {
 #[derive(Debug)]
 pub struct RobotPolicy {
     controller: MpcController,
-    theta: Vec<f64>,
     lower: [f64; 2],
     upper: [f64; 2],
     discount: f64,
@@ -79,7 +78,6 @@ impl RobotPolicy {
     pub fn new(scenario: &Scenario, harmonics: usize) -> Result<Self, AppError> {
         let controller = MpcController::new(scenario, Scheme::Robust, &closed_loop_settings())?;
         Ok(Self {
-            theta: controller.theta().to_vec(),
             controller,
             lower: scenario.input_bounds.lower,
             upper: scenario.input_bounds.upper,
@@ -105,7 +103,7 @@ impl RobotPolicy {
 
 impl PolicyApproximator for RobotPolicy {
     fn num_parameters(&self) -> usize {
-        self.theta.len()
+        self.controller.theta().len()
     }
 
     fn state_dim(&self) -> usize {
@@ -121,14 +119,13 @@ impl PolicyApproximator for RobotPolicy {
     }
 
     fn parameters(&self) -> &[f64] {
-        &self.theta
+        self.controller.theta()
     }
 
     fn set_parameters(&mut self, theta: &[f64]) -> Result<(), ParameterError> {
         self.controller
             .set_theta(theta)
             .map_err(|e| ParameterError::Rejected(e.to_string()))?;
-        self.theta.copy_from_slice(theta);
         Ok(())
     }
 
