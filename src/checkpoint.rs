@@ -597,6 +597,116 @@ impl LearningCheckpoint {
                 ),
             ));
         }
+        self.check_consistent(scenario)
+    }
+
+    /// Checks the checkpoint's parts against each other: it is taken right after an
+    /// update, so the batch is empty and every step so far is a recorded transition of
+    /// one of the `updates` full batches, a dropped transition or a step whose policy
+    /// solve failed; the laps account for every step; the counters do not exceed what
+    /// they count; the stored values are finite where a run can only write finite ones.
+    /// A hand-edited or damaged checkpoint is refused here instead of resuming into a
+    /// run that overwrites the files of earlier updates.
+    ///
+    /// # Errors
+    /// [`AppError::Resume`] naming the first field that does not fit.
+    pub fn check_consistent(&self, scenario: &Scenario) -> Result<(), AppError> {
+        let l = &self.learner;
+        let batch = scenario.learning.batch_size;
+        if l.updates == 0 {
+            return Err(invalid(
+                "learner.updates",
+                "is 0, but a checkpoint is written after an update",
+            ));
+        }
+        if l.batch_count != 0
+            || l.dropped_in_batch != 0
+            || !l.batch_a_sum.is_empty()
+            || !l.batch_b_sum.is_empty()
+            || l.batch_td_sum.to_bits() != 0
+            || l.batch_td_sq_sum.to_bits() != 0
+        {
+            return Err(invalid(
+                "learner.batch_count",
+                "the batch of a checkpoint is empty (it is written right after an update)",
+            ));
+        }
+        let accounted = l
+            .updates
+            .checked_mul(batch)
+            .and_then(|n| n.checked_add(l.dropped_total))
+            .and_then(|n| n.checked_add(self.policy_failures));
+        if accounted != Some(self.step) {
+            return Err(invalid(
+                "step",
+                format!(
+                    "{} does not fit {} updates of {batch} transitions, {} dropped transitions \
+                     and {} failed policy solves",
+                    self.step, l.updates, l.dropped_total, self.policy_failures
+                ),
+            ));
+        }
+        if l.projection_fallbacks > l.updates {
+            return Err(invalid(
+                "learner.projection_fallbacks",
+                format!(
+                    "{} exceeds the {} updates",
+                    l.projection_fallbacks, l.updates
+                ),
+            ));
+        }
+        if l.theta.iter().any(|v| !v.is_finite()) {
+            return Err(invalid("learner.theta", "has a non-finite entry"));
+        }
+        let laps = &self.laps;
+        let lap_steps = laps.lap_steps;
+        let finished_steps = laps.finished.len().checked_mul(lap_steps);
+        if laps.steps_in_current_lap >= lap_steps
+            || finished_steps.and_then(|n| n.checked_add(laps.steps_in_current_lap))
+                != Some(self.step)
+        {
+            return Err(invalid(
+                "laps.steps_in_current_lap",
+                format!(
+                    "{} finished laps of {lap_steps} steps and {} steps of the lap in \
+                     progress are not the checkpoint's {} steps",
+                    laps.finished.len(),
+                    laps.steps_in_current_lap,
+                    self.step
+                ),
+            ));
+        }
+        for (i, lap) in laps.finished.iter().chain([&laps.current]).enumerate() {
+            let name = if i < laps.finished.len() {
+                format!("laps.finished[{i}]")
+            } else {
+                "laps.current".to_string()
+            };
+            if lap.lap != i {
+                return Err(invalid(
+                    &format!("{name}.lap"),
+                    format!("is {}, the laps are numbered from 0 in order", lap.lap),
+                ));
+            }
+            if !(lap.cost.is_finite() && lap.cost >= 0.0) || lap.violation_steps > lap_steps {
+                return Err(invalid(
+                    &name,
+                    "a lap's cost is finite and non-negative, its violating steps at most \
+                     the lap's",
+                ));
+            }
+        }
+        if self.fallback_plan.len() > scenario.horizon
+            || self.fallback_plan.iter().flatten().any(|v| !v.is_finite())
+        {
+            return Err(invalid(
+                "fallback_plan",
+                format!(
+                    "holds at most the horizon's {} finite inputs",
+                    scenario.horizon
+                ),
+            ));
+        }
         Ok(())
     }
 

@@ -501,7 +501,14 @@ pub fn run_learning_resumable(
     let mut first_update = 0;
     let mut policy_failures = 0;
     if let Some(c) = resume {
-        restore(c, &mut learner, &mut plant, &mut laps, &mut plan)?;
+        restore(
+            c,
+            scenario.horizon,
+            &mut learner,
+            &mut plant,
+            &mut laps,
+            &mut plan,
+        )?;
         x = c.plant_state;
         first_step = c.step;
         first_update = c.first_update;
@@ -645,6 +652,7 @@ fn canonical_report(q: &RobotLearnerQ, mut r: UpdateReport) -> Result<UpdateRepo
 /// Puts the checkpoint's state into a freshly built run.
 fn restore(
     c: &LearningCheckpoint,
+    horizon: usize,
     learner: &mut Learner<RobotLearnerQ>,
     plant: &mut wmr_sim::plant::Plant,
     laps: &mut LapRecorder,
@@ -655,6 +663,18 @@ fn restore(
         reason,
     };
     let p = learner.approximator().num_parameters();
+    // The one check of a theta (as for a scenario's or a theta file's), on the
+    // checkpoint's parameters in the canonical order, before they reach the learner.
+    if c.learner.theta.len() == p {
+        let q = learner.approximator();
+        let theta = q
+            .inner()
+            .expand(q.split(&c.learner.theta))
+            .map_err(|e| resume("learner.theta", e.to_string()))?;
+        ThetaSpec::from_canonical(horizon, &theta)
+            .and_then(|t| t.validate(horizon))
+            .map_err(|e| resume("learner.theta", e.to_string()))?;
+    }
     learner
         .restore_state(&c.learner.to_state(p))
         .map_err(|e| resume("learner", e.to_string()))?;
@@ -748,14 +768,16 @@ pub fn theta_ron(horizon: usize, theta: &[f64]) -> Result<String, AppError> {
     })
 }
 
-/// The rows of `learning.csv` (header included) of updates `..=last`, read from the
-/// folder of a checkpoint, checked against `header` and the update count.
-fn earlier_rows(
+/// The rows of `learning.csv` in the folder of a checkpoint: those of updates
+/// `first..first + updates` (header included), checked against `header` and the update
+/// count, and the complete rows after them in order (of newer checkpoints of the same
+/// run, which a resume into the same folder keeps until it rewrites them).
+fn checkpoint_rows(
     checkpoint: &Path,
     header: &str,
     first: usize,
     updates: usize,
-) -> Result<String, AppError> {
+) -> Result<(String, Vec<(usize, String)>), AppError> {
     let dir = checkpoint.parent().unwrap_or(Path::new("."));
     let path = dir.join("learning.csv");
     let bad = |reason: String| AppError::Checkpoint {
@@ -773,29 +795,68 @@ fn earlier_rows(
     if lines.next() != Some(header) {
         return Err(bad("its header is not this scenario's".into()));
     }
+    let end = first + updates;
     let mut csv = String::from(header);
+    let mut later = Vec::new();
     let mut expected = first;
     for line in lines {
         let number: Option<usize> = line.split(',').next().and_then(|n| n.parse().ok());
         match number {
-            Some(n) if n < first + updates => {
+            Some(n) if n < end => {
                 if n != expected || !line.ends_with('\n') {
                     return Err(bad(format!("row {n} is out of order or incomplete")));
                 }
                 csv.push_str(line);
                 expected += 1;
             }
+            // A later row out of order or cut short ends what is kept.
+            Some(n) if n == expected && line.ends_with('\n') => {
+                later.push((n, line.to_string()));
+                expected += 1;
+            }
             Some(_) => break,
             None => return Err(bad(format!("a row does not start with a number: {line:?}"))),
         }
     }
-    if expected != first + updates {
+    if expected < end {
         return Err(bad(format!(
             "it has rows {first}..{expected}, the checkpoint follows update {}",
-            first + updates - 1
+            end - 1
         )));
     }
-    Ok(csv)
+    Ok((csv, later))
+}
+
+/// Checks that a checkpoint named `checkpoint_NNN.ron` holds update `NNN` (a file
+/// renamed to something else is taken as it is).
+fn check_file_number(path: &Path, c: &LearningCheckpoint) -> Result<(), AppError> {
+    let number = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.strip_prefix("checkpoint_"))
+        .and_then(|n| n.parse::<usize>().ok());
+    let holds = c
+        .first_update
+        .checked_add(c.learner.updates)
+        .and_then(|n| n.checked_sub(1));
+    match number {
+        Some(n) if Some(n) != holds => Err(AppError::Resume {
+            field: "learner.updates".into(),
+            reason: format!(
+                "the file is named for update {n}, but holds first_update {} and {} updates",
+                c.first_update, c.learner.updates
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Whether `a` and `b` name the same existing folder.
+fn same_folder(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
 }
 
 /// Runs the closed-loop learner and writes its outputs under `options.out`: after each
@@ -882,17 +943,30 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
         .layout()
         .theta;
     let header = learning_csv_header(&layout);
-    let (first_update, mut csv) = match (&resume, &options.resume) {
-        (Some(c), Some(path)) => (
-            c.first_update,
-            earlier_rows(path, &header, c.first_update, c.learner.updates)?,
-        ),
-        _ => (options.first_update, header),
+    // `csv` holds the rows up to the last update; `later` the rows of newer checkpoints
+    // of the resumed run in its own folder: they stay in `learning.csv` until the resumed
+    // run rewrites them (with the same values), so that a resume that stops early never
+    // leaves a newer checkpoint without its rows.
+    let (first_update, mut csv, later) = match (&resume, &options.resume) {
+        (Some(c), Some(path)) => {
+            check_file_number(path, c)?;
+            let (csv, later) = checkpoint_rows(path, &header, c.first_update, c.learner.updates)?;
+            let dir = path.parent().unwrap_or(Path::new("."));
+            let dir = if dir.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                dir
+            };
+            if same_folder(dir, &options.out) {
+                (c.first_update, csv, later)
+            } else {
+                // A new folder gets the earlier rows, also when no update follows.
+                write(&options.out.join("learning.csv"), &csv)?;
+                (c.first_update, csv, Vec::new())
+            }
+        }
+        _ => (options.first_update, header, Vec::new()),
     };
-    if resume.is_some() {
-        // The earlier rows, also when no update follows the checkpoint.
-        write(&options.out.join("learning.csv"), &csv)?;
-    }
     let horizon = scenario.horizon;
     let mut on_update =
         |report: &UpdateReport, checkpoint: &LearningCheckpoint| -> Result<(), AppError> {
@@ -904,7 +978,11 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
             // The rows before the checkpoint: a checkpoint never exists without the
             // learning.csv rows its resume needs.
             csv.push_str(&learning_csv_row(number, report));
-            write(&options.out.join("learning.csv"), &csv)?;
+            let mut file = csv.clone();
+            for (_, row) in later.iter().filter(|(n, _)| *n > number) {
+                file.push_str(row);
+            }
+            write(&options.out.join("learning.csv"), &file)?;
             let mut checkpoint = checkpoint.clone();
             checkpoint.first_update = first_update;
             checkpoint.write(&options.out.join(format!("checkpoint_{number:03}.ron")))?;

@@ -393,13 +393,96 @@ fn a_checkpoint_of_another_run_is_refused_naming_the_mismatch() {
     let mut other = s.clone();
     other.noise.std_d1 *= 1.5;
     assert!(refused(&cp, &other, &c).contains("`scenario_hash`"));
-    // A checkpoint that fits the run but whose vectors do not fit the learner.
+    // A checkpoint of the run whose parts do not fit together (the synthetic one holds
+    // a batch in progress).
     let e = refused(&cp, &s, &c);
-    assert!(e.contains("`learner`") && e.contains("a_sum"), "{e}");
+    assert!(e.contains("`learner.batch_count`"), "{e}");
     // The scenario's name does not matter.
     let mut renamed = s.clone();
     renamed.name.push_str(" (copy)");
     assert_eq!(scenario_hash(&renamed), scenario_hash(&s));
+}
+
+/// The checkpoint of update 1 of the small run, edited by `edit`, is refused naming
+/// `field`.
+fn edited_is_refused(
+    s: &Scenario,
+    c: &LearningConfig,
+    checkpoint: &LearningCheckpoint,
+    field: &str,
+    edit: impl FnOnce(&mut LearningCheckpoint),
+) {
+    let mut cp = checkpoint.clone();
+    edit(&mut cp);
+    let e = refused(&cp, s, c);
+    assert!(e.contains(&format!("`{field}`")), "{field}: {e}");
+}
+
+#[test]
+fn a_checkpoint_whose_parts_do_not_fit_together_is_refused_naming_the_part() {
+    let (s, c) = small();
+    let (straight, _, checkpoints) = run(&s, &c, None, None);
+    straight.unwrap();
+    let cp = &checkpoints[1];
+    assert_eq!((cp.learner.updates, cp.step), (2, 40));
+    // The unedited checkpoint resumes.
+    let (resumed, _, _) = run(&s, &c, Some(cp), None);
+    resumed.expect("the checkpoint as written resumes");
+    // A hand-edited update count (which would renumber and overwrite earlier files).
+    edited_is_refused(&s, &c, cp, "learner.updates", |c| c.learner.updates = 0);
+    edited_is_refused(&s, &c, cp, "step", |c| c.learner.updates = 1);
+    edited_is_refused(&s, &c, cp, "step", |c| c.step = 41);
+    edited_is_refused(&s, &c, cp, "step", |c| c.learner.updates = usize::MAX);
+    edited_is_refused(&s, &c, cp, "step", |c| c.policy_failures = 3);
+    // A batch in progress, or its sums.
+    edited_is_refused(&s, &c, cp, "learner.batch_count", |c| {
+        c.learner.batch_count = 1
+    });
+    edited_is_refused(&s, &c, cp, "learner.batch_count", |c| {
+        c.learner.batch_b_sum = vec![1.0; 75]
+    });
+    edited_is_refused(&s, &c, cp, "learner.batch_count", |c| {
+        c.learner.batch_td_sum = 0.5
+    });
+    edited_is_refused(&s, &c, cp, "learner.projection_fallbacks", |c| {
+        c.learner.projection_fallbacks = 3
+    });
+    // Laps that do not account for the steps, or a damaged lap cost.
+    edited_is_refused(&s, &c, cp, "laps.steps_in_current_lap", |c| {
+        c.laps.steps_in_current_lap += 1
+    });
+    edited_is_refused(&s, &c, cp, "laps.steps_in_current_lap", |c| {
+        c.laps.finished.push(c.laps.current)
+    });
+    edited_is_refused(&s, &c, cp, "laps.current.lap", |c| c.laps.current.lap = 4);
+    edited_is_refused(&s, &c, cp, "laps.current", |c| {
+        c.laps.current.cost = f64::NAN
+    });
+    edited_is_refused(&s, &c, cp, "laps.current", |c| c.laps.current.cost = -1.0);
+    // The fallback plan longer than the horizon, or not finite.
+    edited_is_refused(&s, &c, cp, "fallback_plan", |c| {
+        c.fallback_plan = vec![[0.1, 0.0]; 16]
+    });
+    edited_is_refused(&s, &c, cp, "fallback_plan", |c| {
+        c.fallback_plan[0][1] = f64::INFINITY
+    });
+    // theta: the checks of a scenario's theta (a negative-definite Lambda, a negative
+    // sigma, a NaN), as for a theta file.
+    // The canonical order: M (9), dbar (3 per stage), Lambda's upper triangle (6), sigma.
+    let (lambda, sigma) = (9 + 3 * s.horizon, 15 + 3 * s.horizon);
+    edited_is_refused(&s, &c, cp, "learner.theta", |c| {
+        for i in [0, 3, 5] {
+            c.learner.theta[lambda + i] = -1.0;
+        }
+    });
+    edited_is_refused(&s, &c, cp, "learner.theta", |c| {
+        c.learner.theta[sigma + 2] = -0.1
+    });
+    edited_is_refused(&s, &c, cp, "learner.theta", |c| {
+        c.learner.theta[0] = f64::NAN
+    });
+    // Vectors that do not fit the learner.
+    edited_is_refused(&s, &c, cp, "learner", |c| c.learner.theta.push(0.0));
 }
 
 #[test]
@@ -515,4 +598,64 @@ fn the_cli_continues_learning_csv_theta_files_and_laps() {
     wrong.transitions = Some(90);
     let e = learn(&wrong).unwrap_err();
     assert!(e.to_string().contains("`transitions`"), "{e}");
+}
+
+#[test]
+fn a_resume_that_stops_early_leaves_every_newer_checkpoint_resumable() {
+    // A straight run (updates 0, 1, 2), then a resume from its first checkpoint into the
+    // same folder that fails at its first update (theta_001.ron cannot be written): the
+    // rows of updates 1 and 2 stay in learning.csv, and the newest checkpoint still
+    // resumes to the straight run's files.
+    let (s, _) = small();
+    let d = dir("early-stop");
+    let scenario = d.join("scenario.ron");
+    std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
+    let options = |out: PathBuf, resume: Option<PathBuf>| LearnOptions {
+        method: None,
+        scenario: scenario.clone(),
+        transitions: Some(70),
+        hessian: None,
+        seed: None,
+        step_size: None,
+        max_step_norm: None,
+        symmetric_m: false,
+        theta: None,
+        first_update: 0,
+        resume,
+        out,
+        progress: false,
+    };
+    let (a, b) = (d.join("straight"), d.join("stopped"));
+    learn(&options(a.clone(), None)).unwrap();
+    let straight_csv = std::fs::read_to_string(a.join("learning.csv")).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    for file in ["checkpoint_000.ron", "checkpoint_002.ron", "learning.csv"] {
+        std::fs::copy(a.join(file), b.join(file)).unwrap();
+    }
+    std::fs::create_dir_all(b.join("theta_001.ron")).unwrap();
+    let e = learn(&options(b.clone(), Some(b.join("checkpoint_000.ron")))).unwrap_err();
+    assert!(matches!(e, AppError::Write { .. }), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(b.join("learning.csv")).unwrap(),
+        straight_csv,
+        "the rows of the newer checkpoints are kept"
+    );
+    std::fs::remove_dir(b.join("theta_001.ron")).unwrap();
+    learn(&options(b.clone(), Some(b.join("checkpoint_002.ron")))).unwrap();
+    for file in ["learning.csv", "laps.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(a.join(file)).unwrap(),
+            std::fs::read_to_string(b.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+    // A checkpoint renamed to another update's number is refused before anything is
+    // written.
+    std::fs::copy(a.join("checkpoint_001.ron"), b.join("checkpoint_004.ron")).unwrap();
+    let e = learn(&options(b.clone(), Some(b.join("checkpoint_004.ron")))).unwrap_err();
+    assert!(e.to_string().contains("`learner.updates`"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(b.join("learning.csv")).unwrap(),
+        straight_csv
+    );
 }
