@@ -292,9 +292,10 @@ impl MpcController {
 
     fn fill_window(&mut self, k0: usize) {
         for k in 0..=self.horizon {
-            self.x_ref[k * 3..k * 3 + 3].copy_from_slice(&self.reference.state(k0 + k));
+            let i = self.reference.index(k0, k);
+            self.x_ref[k * 3..k * 3 + 3].copy_from_slice(&self.reference.state(i));
             if k < self.horizon {
-                self.u_ref[k * 2..k * 2 + 2].copy_from_slice(&self.reference.input(k0 + k));
+                self.u_ref[k * 2..k * 2 + 2].copy_from_slice(&self.reference.input(i));
             }
         }
     }

@@ -57,3 +57,34 @@ fn a_failed_solve_reports_no_value() {
     let json = serde_json::to_string(&r).expect("json");
     assert!(json.contains("\"value\":null") && json.contains("\"gradient\":null"));
 }
+
+#[test]
+fn a_reference_index_of_any_size_is_the_same_point_of_the_lap() {
+    // The reference is periodic with 320 samples per lap: an index far beyond any float's
+    // exact integer range, or at the end of usize (where k0 + k would wrap), is the
+    // same point of the lap as its remainder, bit for bit.
+    let at = |k0: usize| {
+        let mut o = options([-0.9, 2.1, 0.3], None);
+        o.k0 = k0;
+        solve(&o).expect("solve")
+    };
+    let lap = 320;
+    let base = at(7);
+    assert_eq!(base.status, "Solved");
+    let huge = 7 + lap * 9_375_000_000_000; // about 3e15
+    let max = usize::MAX - usize::MAX % lap + 7 - lap; // usize::MAX rounded down into the lap
+    assert_eq!(max % lap, 7);
+    for k0 in [7 + lap, huge, max, usize::MAX] {
+        let r = at(k0);
+        if k0 % lap == 7 {
+            assert_eq!(
+                r.value.map(f64::to_bits),
+                base.value.map(f64::to_bits),
+                "{k0}"
+            );
+            assert_eq!(r.u0, base.u0, "{k0}");
+        } else {
+            assert_eq!(r.status, "Solved", "k0 = usize::MAX");
+        }
+    }
+}

@@ -16,7 +16,12 @@
 //! and `psi = atan2(py', px')` shifted by `-2 pi` where that value exceeds `pi/2`
 //! (between the interval's two ends) is that branch, in closed form.
 //!
-//! Reference index `k` means time `t = k Ts`; one lap is `lap_steps` samples.
+//! Reference index `k` means time `t = k Ts`; one lap is `lap_steps` samples. The path
+//! is periodic, so an index is reduced modulo the lap before it becomes a time:
+//! `t = (k mod lap_steps) Ts` is exact for every `usize` index (an unreduced `k Ts`
+//! loses digits as `k` grows, about `1e-5` from `k = 3e12` on), and a window
+//! `k0 + j` is formed as `(k0 mod lap_steps) + j` ([`FigureEight::index`]), which
+//! cannot overflow.
 
 use std::f64::consts::PI;
 
@@ -71,13 +76,25 @@ impl FigureEight {
         [v2.sqrt(), (dp[0] * ddp[1] - dp[1] * ddp[0]) / v2]
     }
 
-    /// Reference state at index `k` (`t = k Ts`).
+    /// The time of index `k` within its lap: `(k mod lap_steps) Ts` (a lap of 0 samples
+    /// counts as 1).
+    pub fn time_of(&self, k: usize) -> f64 {
+        (k % self.lap_steps.max(1)) as f64 * self.sampling_time
+    }
+
+    /// The index `k0 + j` reduced modulo the lap, without overflow for any `k0`.
+    pub fn index(&self, k0: usize, j: usize) -> usize {
+        let lap = self.lap_steps.max(1);
+        (k0 % lap + j % lap) % lap
+    }
+
+    /// Reference state at index `k` (`t = (k mod lap_steps) Ts`).
     pub fn state(&self, k: usize) -> [f64; 3] {
-        self.state_at(k as f64 * self.sampling_time)
+        self.state_at(self.time_of(k))
     }
 
     /// Reference input at index `k`.
     pub fn input(&self, k: usize) -> [f64; 2] {
-        self.input_at(k as f64 * self.sampling_time)
+        self.input_at(self.time_of(k))
     }
 }

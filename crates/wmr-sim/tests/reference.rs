@@ -81,3 +81,19 @@ fn speed_and_turn_rate_match_numerical_derivatives() {
         assert!(v > 0.0 && v <= 1.0 && w.abs() <= 1.0);
     }
 }
+
+#[test]
+fn an_index_is_reduced_modulo_the_lap_exactly() {
+    let r = reference();
+    for k in [0usize, 5, 319] {
+        for laps in [1usize, 1000, 9_375_000_000_000, usize::MAX / 320 - 1] {
+            let far = k + 320 * laps;
+            assert_eq!(r.state(far), r.state(k), "k = {k}, laps = {laps}");
+            assert_eq!(r.input(far), r.input(k), "k = {k}, laps = {laps}");
+        }
+    }
+    // A window from any start cannot overflow and wraps into the lap.
+    assert_eq!(r.index(usize::MAX, 15), (usize::MAX % 320 + 15) % 320);
+    assert_eq!(r.index(310, 15), 5);
+    assert_eq!(r.time_of(325), 5.0 * r.sampling_time);
+}
