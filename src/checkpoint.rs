@@ -729,6 +729,7 @@ impl LearningCheckpoint {
     /// the field there (e.g. `policy.warm.x`), when the text is not a checkpoint, e.g. a
     /// truncated file.
     pub fn from_ron(text: &str, path: &Path) -> Result<Self, AppError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         ron::from_str(text).map_err(|e| {
             let field = field_at(text, e.span.start.line, e.span.start.col);
             AppError::Checkpoint {

@@ -5,7 +5,6 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 
 use crate::AppError;
 use crate::closed_loop::run_scheme;
@@ -16,7 +15,7 @@ use crate::simulate::trajectory_csv;
 #[derive(Debug, Clone)]
 pub struct ClosedLoopOptions {
     /// Scenario file.
-    pub scenario: PathBuf,
+    pub scenario: Option<PathBuf>,
     /// The scheme.
     pub scheme: Scheme,
     /// Steps (default: one lap).
@@ -62,7 +61,7 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// # Errors
 /// [`AppError`] for a bad scenario or options.
 pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
-    let mut scenario = Scenario::load(&options.scenario)?;
+    let mut scenario = crate::load_scenario(options.scenario.as_deref())?;
     if let Some(seed) = options.seed {
         scenario.seeds.base = seed;
     }

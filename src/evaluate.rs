@@ -497,7 +497,7 @@ pub fn evaluate(
 #[derive(Debug, Clone)]
 pub struct EvaluateCliOptions {
     /// Scenario file.
-    pub scenario: std::path::PathBuf,
+    pub scenario: Option<std::path::PathBuf>,
     /// Theta files to evaluate (plain or structured RON), each a candidate named by its
     /// file stem.
     pub thetas: Vec<std::path::PathBuf>,
@@ -558,7 +558,7 @@ pub fn seeds_and_laps(
 /// # Errors
 /// [`AppError`] for a bad scenario, theta file, option or output folder.
 pub fn evaluate_cli(options: &EvaluateCliOptions) -> Result<String, AppError> {
-    let scenario = Scenario::load(&options.scenario)?;
+    let scenario = crate::load_scenario(options.scenario.as_deref())?;
     let (seeds, laps) = seeds_and_laps(&scenario, options.seeds, options.first_seed, options.laps)?;
     if options.jobs == Some(0) {
         return Err(AppError::Argument {

@@ -209,7 +209,7 @@ impl QApproximator for RobotQ {
 #[derive(Debug, Clone)]
 pub struct LearnOptions {
     /// Scenario file.
-    pub scenario: PathBuf,
+    pub scenario: Option<PathBuf>,
     /// The learner (default: the scenario's `learning.method`).
     pub method: Option<LearningMethod>,
     /// Transitions (default: the scenario's).
@@ -870,7 +870,7 @@ fn same_folder(a: &Path, b: &Path) -> bool {
 pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
     let method = match options.method {
         Some(m) => m,
-        None => Scenario::load(&options.scenario)?.learning.method,
+        None => crate::load_scenario(options.scenario.as_deref())?.learning.method,
     };
     if method == LearningMethod::Dpg {
         return crate::policy_gradient::learn_dpg(options);
@@ -898,7 +898,7 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
         None => None,
     };
     let of_checkpoint = resume.as_ref().map(|c| &c.config);
-    let mut scenario = Scenario::load(&options.scenario)?;
+    let mut scenario = crate::load_scenario(options.scenario.as_deref())?;
     if let Some(seed) = options.seed.or(of_checkpoint.map(|c| c.seed)) {
         scenario.seeds.base = seed;
     }

@@ -77,3 +77,16 @@ pub enum AppError {
         reason: String,
     },
 }
+
+/// The scenario of a command: the file at `path`, or without one the shipped scenario
+/// compiled into `wmr-sim` ([`wmr_sim::Scenario::PAPER_RON`]), so that the binary runs from any
+/// folder.
+///
+/// # Errors
+/// [`AppError::Scenario`] for a file that cannot be read, parsed or validated.
+pub fn load_scenario(path: Option<&std::path::Path>) -> Result<wmr_sim::Scenario, AppError> {
+    Ok(match path {
+        Some(path) => wmr_sim::Scenario::load(path)?,
+        None => wmr_sim::Scenario::paper()?,
+    })
+}

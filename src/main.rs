@@ -85,10 +85,12 @@ enum HessianArg {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the plant in closed loop under the hand-written tracking law.
+    #[command(allow_negative_numbers = true)]
     Simulate {
-        /// Scenario file (RON).
-        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
-        scenario: PathBuf,
+        /// Scenario file (RON; default: the shipped scenario `scenarios/wmr_paper.ron`,
+        /// compiled in).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// Laps to run (default: the scenario's).
         #[arg(long)]
         laps: Option<usize>,
@@ -100,10 +102,12 @@ enum Command {
         csv: Option<PathBuf>,
     },
     /// Run an NMPC scheme in closed loop on the real plant.
+    #[command(allow_negative_numbers = true)]
     ClosedLoop {
-        /// Scenario file (RON).
-        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
-        scenario: PathBuf,
+        /// Scenario file (RON; default: the shipped scenario `scenarios/wmr_paper.ron`,
+        /// compiled in).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// The scheme.
         #[arg(long, value_enum, default_value = "rnmpc")]
         scheme: SchemeArg,
@@ -123,10 +127,12 @@ enum Command {
     /// Judge frozen thetas on held-out plant seeds: the nominal NMPC, the unlearned
     /// robust NMPC and each --theta on the same disturbances, the change of the mean J
     /// per lap against the unlearned robust NMPC with a 95 % interval.
+    #[command(allow_negative_numbers = true)]
     Evaluate {
-        /// Scenario file (RON).
-        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
-        scenario: PathBuf,
+        /// Scenario file (RON; default: the shipped scenario `scenarios/wmr_paper.ron`,
+        /// compiled in).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// A theta to evaluate (repeatable; plain or structured RON).
         #[arg(long)]
         theta: Vec<PathBuf>,
@@ -152,10 +158,12 @@ enum Command {
     /// Learn theta on the real plant (second-order LSTDQ, or the policy gradient with
     /// --method dpg); writes theta_NNN.ron and learning.csv after every update (and, for
     /// LSTDQ, checkpoint_NNN.ron) and laps.csv into --out.
+    #[command(allow_negative_numbers = true)]
     Learn {
-        /// Scenario file (RON).
-        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
-        scenario: PathBuf,
+        /// Scenario file (RON; default: the shipped scenario `scenarios/wmr_paper.ron`,
+        /// compiled in).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// The learner (default: the scenario's `learning.method`).
         #[arg(long, value_enum)]
         method: Option<MethodArg>,
@@ -169,10 +177,10 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// Step size alpha (default: the scenario's).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_positive)]
         alpha: Option<f64>,
         /// Trust region: the step's Euclidean norm at most this (default: the scenario's).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_positive)]
         max_step: Option<f64>,
         /// Learn M as a symmetric matrix (M_ab and M_ba one parameter: 72 instead of 75;
         /// outputs stay in the canonical order). With --resume, the checkpoint's choice.
@@ -195,10 +203,12 @@ enum Command {
     },
     /// Run the study (nominal NMPC, RNMPC, RL-RNMPC learning on-line and frozen) on
     /// common random numbers and write its raw data (the input of `cargo xtask reproduce`).
+    #[command(allow_negative_numbers = true)]
     Study {
-        /// Scenario file (RON).
-        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
-        scenario: PathBuf,
+        /// Scenario file (RON; default: the shipped scenario `scenarios/wmr_paper.ron`,
+        /// compiled in).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// Output folder of the data files.
         #[arg(long, default_value = "target/reproduce/data")]
         out: PathBuf,
@@ -218,10 +228,10 @@ enum Command {
         #[arg(long, value_enum)]
         hessian: Option<HessianArg>,
         /// Step size alpha of the learner (default: the scenario's).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_positive)]
         alpha: Option<f64>,
         /// Trust region of the learner's step (default: the scenario's).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_positive)]
         max_step: Option<f64>,
         /// The learners (comma-separated; default: lstdq,dpg).
         #[arg(long, value_enum, value_delimiter = ',')]
@@ -250,10 +260,12 @@ enum Command {
         quick: bool,
     },
     /// Solve V(s) (or Q(s, a) with --action) once and print value, input and gradient.
+    #[command(allow_negative_numbers = true)]
     Solve {
-        /// Scenario file (RON).
-        #[arg(long, default_value = "scenarios/wmr_paper.ron")]
-        scenario: PathBuf,
+        /// Scenario file (RON; default: the shipped scenario `scenarios/wmr_paper.ron`,
+        /// compiled in).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
         /// State PX,PY,PSI.
         #[arg(long, value_parser = parse_triple, allow_hyphen_values = true)]
         state: [f64; 3],
@@ -299,6 +311,18 @@ fn parse_numbers<const N: usize>(text: &str) -> Result<[f64; N], String> {
         }
     }
     Ok(out)
+}
+
+fn parse_positive(text: &str) -> Result<f64, String> {
+    let v: f64 = text
+        .trim()
+        .parse()
+        .map_err(|e| format!("`{text}` is not a number: {e}"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a positive finite number"))
+    }
 }
 
 fn parse_triple(text: &str) -> Result<[f64; 3], String> {

@@ -510,7 +510,7 @@ pub fn learn_dpg(
             "its runs have no checkpoint; start again from a theta_NNN.ron with --theta",
         );
     }
-    let mut scenario = Scenario::load(&options.scenario)?;
+    let mut scenario = crate::load_scenario(options.scenario.as_deref())?;
     if let Some(seed) = options.seed {
         scenario.seeds.base = seed;
     }

@@ -13,7 +13,7 @@ use crate::AppError;
 #[derive(Debug, Clone)]
 pub struct SimulateOptions {
     /// Scenario file.
-    pub scenario: PathBuf,
+    pub scenario: Option<PathBuf>,
     /// Laps (default: the scenario's).
     pub laps: Option<usize>,
     /// Plant seed (default: the scenario's).
@@ -27,7 +27,7 @@ pub struct SimulateOptions {
 /// # Errors
 /// [`AppError`] if the scenario is invalid, `laps` is zero or the CSV cannot be written.
 pub fn simulate(options: &SimulateOptions) -> Result<String, AppError> {
-    let mut scenario = Scenario::load(&options.scenario)?;
+    let mut scenario = crate::load_scenario(options.scenario.as_deref())?;
     if let Some(laps) = options.laps {
         if laps == 0 {
             return Err(AppError::Argument {

@@ -12,7 +12,6 @@ use rnmpc_ocp::nlp::Settings;
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::SensitivityOptions;
 use serde::Serialize;
-use wmr_sim::Scenario;
 use wmr_sim::scenario::{Margin, ThetaSpec};
 
 use crate::AppError;
@@ -32,7 +31,7 @@ pub enum HessianKind {
 #[derive(Debug, Clone)]
 pub struct SolveOptions {
     /// Scenario file.
-    pub scenario: PathBuf,
+    pub scenario: Option<PathBuf>,
     /// State `(px, py, psi)`.
     pub state: [f64; 3],
     /// Reference index of the first stage.
@@ -88,9 +87,10 @@ pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, Ap
         path: path.display().to_string(),
         source,
     })?;
-    let theta = match ron::from_str::<Vec<f64>>(&text) {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    let theta = match ron::from_str::<Vec<f64>>(text) {
         Ok(v) => v,
-        Err(plain) => match ron::from_str::<ThetaSpec>(&text) {
+        Err(plain) => match ron::from_str::<ThetaSpec>(text) {
             Ok(spec) => spec.to_canonical(),
             Err(structured) => {
                 return Err(AppError::Theta {
@@ -131,7 +131,7 @@ pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, Ap
 /// # Errors
 /// [`AppError`] for a bad scenario, theta file, state or action.
 pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
-    let mut scenario = Scenario::load(&options.scenario)?;
+    let mut scenario = crate::load_scenario(options.scenario.as_deref())?;
     if let Some(m) = options.margin {
         scenario.robust.margin = m;
     }

@@ -668,7 +668,7 @@ pub fn write_data(study: &Study, scenario: &Scenario, dir: &Path) -> Result<(), 
 #[derive(Debug, Clone)]
 pub struct StudyCliOptions {
     /// Scenario file.
-    pub scenario: std::path::PathBuf,
+    pub scenario: Option<std::path::PathBuf>,
     /// Output folder of the raw data.
     pub out: std::path::PathBuf,
     /// Laps (default: the scenario's; 2 with `quick`).
@@ -710,7 +710,7 @@ pub struct StudyCliOptions {
 /// # Errors
 /// [`AppError`] for a bad scenario or options, or an unwritable folder.
 pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
-    let mut scenario = Scenario::load(&options.scenario)?;
+    let mut scenario = crate::load_scenario(options.scenario.as_deref())?;
     if let Some(seed) = options.seed {
         scenario.seeds.base = seed;
     }

@@ -12,7 +12,7 @@ use wmr_sim::scenario::{HessianChoice, ThetaSpec};
 fn options(hessian: HessianChoice, alpha: f64, out: &str) -> LearnOptions {
     LearnOptions {
         method: None,
-        scenario: concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/wmr_paper.ron").into(),
+        scenario: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/wmr_paper.ron").into()),
         transitions: Some(115),
         hessian: Some(hessian),
         seed: None,

@@ -27,7 +27,7 @@ fn argument(e: AppError) -> String {
 fn lap_counts_that_overflow_or_exceed_the_limit_are_refused() {
     for laps in [usize::MAX, usize::MAX / 320 + 1, MAX_RUN_STEPS / 320 + 1] {
         let e = simulate(&SimulateOptions {
-            scenario: scenario(),
+            scenario: Some(scenario()),
             laps: Some(laps),
             seed: None,
             csv: None,
@@ -45,7 +45,7 @@ fn lap_counts_that_overflow_or_exceed_the_limit_are_refused() {
 fn a_closed_loop_longer_than_the_limit_is_refused_before_it_starts() {
     for steps in [0, MAX_RUN_STEPS + 1, usize::MAX] {
         let e = closed_loop(&ClosedLoopOptions {
-            scenario: scenario(),
+            scenario: Some(scenario()),
             scheme: Scheme::Robust,
             steps: Some(steps),
             seed: None,
@@ -71,7 +71,7 @@ fn a_learning_run_without_an_update_is_refused() {
         ));
         let e = learn(&LearnOptions {
             method: Some(method),
-            scenario: scenario(),
+            scenario: Some(scenario()),
             transitions: Some(transitions),
             hessian: None,
             seed: None,

@@ -521,7 +521,7 @@ fn a_damaged_checkpoint_file_is_an_error_not_a_panic() {
     let scenario: PathBuf = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/wmr_paper.ron").into();
     let options = |resume: &Path, theta: Option<PathBuf>| LearnOptions {
         method: None,
-        scenario: scenario.clone(),
+        scenario: Some(scenario.clone()),
         transitions: None,
         hessian: None,
         seed: None,
@@ -559,7 +559,7 @@ fn the_cli_continues_learning_csv_theta_files_and_laps() {
     std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
     let options = |out: PathBuf, resume: Option<PathBuf>| LearnOptions {
         method: None,
-        scenario: scenario.clone(),
+        scenario: Some(scenario.clone()),
         transitions: Some(70),
         hessian: None,
         seed: None,
@@ -612,7 +612,7 @@ fn a_resume_that_stops_early_leaves_every_newer_checkpoint_resumable() {
     std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
     let options = |out: PathBuf, resume: Option<PathBuf>| LearnOptions {
         method: None,
-        scenario: scenario.clone(),
+        scenario: Some(scenario.clone()),
         transitions: Some(70),
         hessian: None,
         seed: None,

@@ -1,14 +1,13 @@
 //! `rl-rnmpc solve`'s report: a converged `V` solve carries the policy's sensitivities,
 //! a `Q` solve none, and a solve that does not converge reports no value at all.
 
-use std::path::PathBuf;
 
 use rl_rnmpc::solve::{SolveOptions, solve};
 use rnmpc_ocp::ocp::Scheme;
 
 fn options(state: [f64; 3], action: Option<[f64; 2]>) -> SolveOptions {
     SolveOptions {
-        scenario: PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/wmr_paper.ron"),
+        scenario: None,
         state,
         k0: 0,
         theta: None,

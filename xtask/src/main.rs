@@ -152,21 +152,40 @@ fn check_prerequisites() -> Result<(), String> {
             missing.join(", ")
         ));
     }
-    eprintln!("[xtask] installing {}", missing.join(" "));
-    let ok = Command::new("apt-get")
-        .args(["update", "-qq"])
-        .status()
-        .is_ok_and(|s| s.success())
-        && Command::new("apt-get")
-            .args(["install", "-y", "-qq"])
-            .args(&missing)
-            .env("DEBIAN_FRONTEND", "noninteractive")
-            .status()
-            .is_ok_and(|s| s.success());
+    eprintln!("[xtask] installing {} (apt-get)", missing.join(" "));
+    // apt's log is kept and shown only when it fails; a success is one line.
+    let mut log = Vec::new();
+    let mut step = |cmd: &mut Command| -> bool {
+        match cmd.env("DEBIAN_FRONTEND", "noninteractive").output() {
+            Ok(o) => {
+                log.extend_from_slice(&o.stdout);
+                log.extend_from_slice(&o.stderr);
+                o.status.success()
+            }
+            Err(e) => {
+                log.extend_from_slice(format!("cannot run apt-get: {e}\n").as_bytes());
+                false
+            }
+        }
+    };
+    let clock = Instant::now();
+    let ok = step(Command::new("apt-get").args(["update", "-qq"]))
+        && step(
+            Command::new("apt-get")
+                .args(["install", "-y", "-qq"])
+                .args(&missing),
+        );
     if ok {
+        eprintln!(
+            "[xtask] installed {} in {:.0} s ({} lines of apt output not shown)",
+            missing.join(" "),
+            clock.elapsed().as_secs_f64(),
+            log.split(|&b| b == b'\n').filter(|l| !l.is_empty()).count()
+        );
         Ok(())
     } else {
-        Err(format!("installing failed: run `{command}` yourself"))
+        eprintln!("{}", String::from_utf8_lossy(&log));
+        Err(format!("installing failed (apt's output above): run `{command}` yourself"))
     }
 }
 
@@ -300,13 +319,17 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
             only.join(", ")
         );
     } else {
+        eprintln!("[xtask] stage 1/4: system libraries");
         check_prerequisites()?;
         let clock = Instant::now();
-        eprintln!("[xtask] building rl-rnmpc (release)");
+        eprintln!(
+            "[xtask] stage 2/4: building rl-rnmpc (release; a few minutes from a clean \
+             target/, cargo's progress below)"
+        );
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let status = Command::new(&cargo)
             .current_dir(&root)
-            .args(["build", "--quiet", "--release", "--package", "rl-rnmpc"])
+            .args(["build", "--release", "--package", "rl-rnmpc"])
             .status()
             .map_err(|e| format!("cannot run cargo: {e}"))?;
         if !status.success() {
@@ -364,7 +387,10 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
                 HessianArg::Paper => "paper",
             });
         }
-        eprintln!("[xtask] running the study -> {}", data_dir.display());
+        eprintln!(
+            "[xtask] stage 3/4: the study (closed loops, learning, held-out evaluation) -> {}",
+            data_dir.display()
+        );
         let status = cmd
             .status()
             .map_err(|e| format!("cannot run {}: {e}", bin.display()))?;
@@ -392,6 +418,7 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
         }
     }
     let d = StudyData::read(&data_dir)?;
+    eprintln!("[xtask] stage 4/4: figures and report -> {}", out.display());
     figures::register_font()?;
     let only: Vec<String> = only
         .into_iter()

@@ -568,6 +568,9 @@ impl Scenario {
     /// # Errors
     /// [`ScenarioError::Parse`] with line and column, or [`ScenarioError::Invalid`].
     pub fn from_ron_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        // Editors may start a UTF-8 file with a byte-order mark (line ends, LF or CRLF,
+        // are whitespace to the parser).
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let scenario: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_string(),
             line: e.span.start.line,
