@@ -535,6 +535,13 @@ pub fn seeds_and_laps(
             reason: format!("must be at least 2 (an interval needs two pairs), got {count}"),
         });
     }
+    let most = wmr_sim::scenario::MAX_EVALUATION_SEEDS;
+    if count > most {
+        return Err(AppError::Argument {
+            argument: "--eval-seeds".into(),
+            reason: format!("must be at most {most}, got {count}"),
+        });
+    }
     let first = first_seed.unwrap_or(scenario.evaluation.first_seed);
     if first.checked_add(count as u64 - 1).is_none() {
         return Err(AppError::Argument {
@@ -549,6 +556,13 @@ pub fn seeds_and_laps(
             reason: "must be at least 1".into(),
         });
     }
+    let steps = laps
+        .checked_mul(scenario.reference.lap_steps)
+        .ok_or_else(|| AppError::Argument {
+            argument: "--laps".into(),
+            reason: format!("{laps} laps overflow the step count"),
+        })?;
+    crate::closed_loop_cli::check_steps("--laps (laps x lap steps)", steps)?;
     Ok(((0..count as u64).map(|i| first + i).collect(), laps))
 }
 

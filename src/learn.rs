@@ -851,6 +851,21 @@ fn check_file_number(path: &Path, c: &LearningCheckpoint) -> Result<(), AppError
     }
 }
 
+/// Checks that every update's number, `first + index` for `updates` updates, fits: the
+/// file names and `learning.csv` rows must not wrap to an earlier update's.
+///
+/// # Errors
+/// [`AppError::Argument`] naming `--first-update`.
+pub(crate) fn check_first_update(first: usize, updates: usize) -> Result<(), AppError> {
+    match first.checked_add(updates) {
+        Some(_) => Ok(()),
+        None => Err(AppError::Argument {
+            argument: "--first-update".into(),
+            reason: format!("{first} leaves no room for the run's {updates} updates"),
+        }),
+    }
+}
+
 /// Whether `a` and `b` name the same existing folder.
 fn same_folder(a: &Path, b: &Path) -> bool {
     match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
@@ -870,7 +885,11 @@ fn same_folder(a: &Path, b: &Path) -> bool {
 pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
     let method = match options.method {
         Some(m) => m,
-        None => crate::load_scenario(options.scenario.as_deref())?.learning.method,
+        None => {
+            crate::load_scenario(options.scenario.as_deref())?
+                .learning
+                .method
+        }
     };
     if method == LearningMethod::Dpg {
         return crate::policy_gradient::learn_dpg(options);
@@ -935,6 +954,10 @@ pub fn learn(options: &LearnOptions) -> Result<LearnSummary, AppError> {
             ),
         });
     }
+    check_first_update(
+        options.first_update,
+        config.transitions / scenario.learning.batch_size,
+    )?;
     std::fs::create_dir_all(&options.out).map_err(|source| AppError::Write {
         path: options.out.display().to_string(),
         source,

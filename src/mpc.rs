@@ -30,6 +30,14 @@ pub enum MpcError {
     /// Bad OCP options or data.
     #[error(transparent)]
     Ocp(#[from] OcpError),
+    /// The OCP refused a value that came from this field of the scenario.
+    #[error("invalid scenario: `{field}` (in the OCP: {source})")]
+    Scenario {
+        /// The scenario's field.
+        field: &'static str,
+        /// The OCP's error.
+        source: OcpError,
+    },
     /// Misuse of the solver.
     #[error(transparent)]
     Solver(#[from] SolverError),
@@ -70,9 +78,42 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
         input_upper: scenario.input_bounds.upper.to_vec(),
         feedback,
     };
-    let mut ocp = RobustOcp::new(model, config)?;
-    ocp.set_theta(&scenario.theta.to_canonical())?;
+    let mut ocp = RobustOcp::new(model, config).map_err(in_scenario)?;
+    ocp.set_theta(&scenario.theta.to_canonical())
+        .map_err(in_scenario)?;
     Ok(ocp)
+}
+
+/// The scenario field behind an OCP option or datum that [`build_ocp`] fills from it.
+pub fn scenario_field(ocp_field: &str) -> Option<&'static str> {
+    Some(match ocp_field {
+        "horizon" => "horizon",
+        "sqrt_eps" => "robust.sqrt_eps",
+        "discount" => "cost.discount",
+        "slack_weights" => "cost.slack_weights",
+        "terminal_slack_weights" => "cost.terminal_slack_weights",
+        "input_lower" => "input_bounds.lower",
+        "input_upper" => "input_bounds.upper",
+        "feedback" => "robust.feedback",
+        "theta" => "theta",
+        "x_ref" | "u_ref" => "reference",
+        _ => return None,
+    })
+}
+
+/// An OCP error of the scenario's data, named by the scenario's field where there is one.
+fn in_scenario(e: OcpError) -> MpcError {
+    let field = match &e {
+        OcpError::InvalidOption { field, .. } => scenario_field(field),
+        OcpError::InvalidData { what, .. } | OcpError::DimensionMismatch { what, .. } => {
+            scenario_field(what)
+        }
+        _ => None,
+    };
+    match field {
+        Some(field) => MpcError::Scenario { field, source: e },
+        None => MpcError::Ocp(e),
+    }
 }
 
 /// Solver settings of a cold MPC solve: IPOPT's defaults with the adaptive barrier
@@ -313,7 +354,9 @@ impl MpcController {
     ) -> Result<Evaluation, MpcError> {
         self.fill_window(k0);
         let w = &mut self.policy;
-        w.ocp.set_problem(state, &self.x_ref, &self.u_ref)?;
+        w.ocp
+            .set_problem(state, &self.x_ref, &self.u_ref)
+            .map_err(in_scenario)?;
         // Warm: from the previous solution when it succeeded, shifted by one stage (or as
         // it is at the same k0). After a failure the next solve is cold: a warm start
         // shifted over several stages was measured to chain failures (docs/learning.md).
@@ -382,7 +425,9 @@ impl MpcController {
     ) -> Result<Evaluation, MpcError> {
         self.fill_window(k0);
         let w = &mut self.action_value;
-        w.ocp.set_problem(state, &self.x_ref, &self.u_ref)?;
+        w.ocp
+            .set_problem(state, &self.x_ref, &self.u_ref)
+            .map_err(in_scenario)?;
         w.ocp.set_action(Some(action))?;
         let policy_matches =
             self.policy.last_success == Some(k0) && self.policy.ocp.state() == state.as_slice();

@@ -540,6 +540,10 @@ pub fn learn_dpg(
             ),
         });
     }
+    crate::learn::check_first_update(
+        options.first_update,
+        config.transitions / config.settings.batch_size,
+    )?;
     std::fs::create_dir_all(&options.out).map_err(|source| AppError::Write {
         path: options.out.display().to_string(),
         source,

@@ -705,6 +705,9 @@ pub struct StudyCliOptions {
     pub progress: bool,
 }
 
+/// The most learning seeds of a study.
+pub const MAX_STUDY_SEEDS: usize = 10_000;
+
 /// `rl-rnmpc study`: runs the study and writes its data; returns a short summary.
 ///
 /// # Errors
@@ -725,10 +728,27 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
             reason: "must be at least 1".into(),
         });
     }
-    if options.seeds == 0 {
+    if options.seeds == 0 || options.seeds > MAX_STUDY_SEEDS {
         return Err(AppError::Argument {
             argument: "--seeds".into(),
-            reason: "must be at least 1".into(),
+            reason: format!(
+                "must be between 1 and {MAX_STUDY_SEEDS}, got {}",
+                options.seeds
+            ),
+        });
+    }
+    if scenario
+        .seeds
+        .base
+        .checked_add(options.seeds as u64 - 1)
+        .is_none()
+    {
+        return Err(AppError::Argument {
+            argument: "--seed".into(),
+            reason: format!(
+                "{} leaves no room for {} seeds",
+                scenario.seeds.base, options.seeds
+            ),
         });
     }
     if options.jobs == Some(0) {
@@ -753,7 +773,9 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
             argument: "--laps".into(),
             reason: format!("{laps} laps overflow the step count"),
         })?;
+    crate::closed_loop_cli::check_steps("--laps (laps x lap steps)", lap_steps)?;
     learning.transitions = options.transitions.unwrap_or(lap_steps);
+    crate::closed_loop_cli::check_steps("--transitions", learning.transitions)?;
     if learning.transitions < scenario.learning.batch_size {
         return Err(AppError::Argument {
             argument: "--transitions".into(),
@@ -795,9 +817,7 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
         })
     };
     let base = scenario.seeds.base;
-    let seeds: Vec<u64> = (0..options.seeds as u64)
-        .map(|i| base.wrapping_add(i))
-        .collect();
+    let seeds: Vec<u64> = (0..options.seeds as u64).map(|i| base + i).collect();
     let study_options = StudyOptions {
         scenario: scenario.clone(),
         laps,

@@ -255,7 +255,8 @@ impl ThetaSpec {
         })
     }
 
-    /// Checks every entry's domain for horizon `horizon`: finite, `dbar` and `sigma` of
+    /// Checks every entry's domain for horizon `horizon`: finite and at most
+    /// [`MAX_MAGNITUDE`] in magnitude, `dbar` and `sigma` of
     /// the horizon's length, `Lambda` positive semidefinite (smallest eigenvalue at least
     /// `-1e-12` times the largest magnitude), `sigma >= 0`. The one check of a theta,
     /// wherever it enters (scenario, theta file, checkpoint).
@@ -263,12 +264,12 @@ impl ThetaSpec {
     /// # Errors
     /// [`ScenarioError::Invalid`] naming the first offending entry (`theta.sigma[3]`).
     pub fn validate(&self, horizon: usize) -> Result<(), ScenarioError> {
-        finite("theta.m", &self.m)?;
+        at_most("theta.m", &self.m, MAX_MAGNITUDE)?;
         length("theta.dbar", self.dbar.len(), horizon, "the horizon")?;
         for (k, d) in self.dbar.iter().enumerate() {
-            finite(&format!("theta.dbar[{k}]"), d)?;
+            at_most(&format!("theta.dbar[{k}]"), d, MAX_MAGNITUDE)?;
         }
-        finite("theta.lambda", &self.lambda)?;
+        at_most("theta.lambda", &self.lambda, MAX_MAGNITUDE)?;
         let eig = symmetric_eigenvalues(3, &self.lambda_matrix())
             .ok_or_else(|| invalid("theta.lambda", "must be finite"))?;
         let scale = eig.iter().fold(1.0_f64, |a, e| a.max(e.abs()));
@@ -283,6 +284,7 @@ impl ThetaSpec {
         }
         length("theta.sigma", self.sigma.len(), horizon, "the horizon")?;
         non_negative("theta.sigma", &self.sigma)?;
+        at_most("theta.sigma", &self.sigma, MAX_MAGNITUDE)?;
         Ok(())
     }
 
@@ -540,6 +542,58 @@ fn non_negative(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
     Ok(())
 }
 
+/// The largest magnitude of a position, length, speed, rate, noise level or theta entry
+/// a scenario may hold (m, rad, m/s, rad/s). A wheeled robot's scenario lives many orders
+/// of magnitude below; the bound keeps every square and product of the transcription and
+/// of the stage cost finite (a value of `1e308` would overflow to `inf` and then `NaN`).
+pub const MAX_MAGNITUDE: f64 = 1e6;
+
+/// The largest cost weight a scenario may hold: with [`MAX_MAGNITUDE`] a weighted square
+/// stays below `1e24`.
+pub const MAX_WEIGHT: f64 = 1e12;
+
+/// The sampling time's range (s): below it the reference's angular rate `2 pi / (lap_steps
+/// Ts)` and its accelerations leave the range of finite products; above it no plant of
+/// the model's kind is meant.
+pub const SAMPLING_TIME_RANGE: [f64; 2] = [1e-6, 1e6];
+
+/// The smallest obstacle radius (m): the constraint `1 - ((p - c) / r)^2` stays finite for
+/// positions within [`MAX_MAGNITUDE`].
+pub const MIN_OBSTACLE_RADIUS: f64 = 1e-6;
+
+/// The fewest samples of a lap: the path's `y` component turns twice a lap, so a lap of
+/// fewer than 5 samples samples it at or below its Nyquist rate (a lap of 2 samples sees a
+/// straight line).
+pub const MIN_LAP_STEPS: usize = 5;
+
+/// The longest MPC horizon (stages).
+pub const MAX_HORIZON: usize = 1000;
+
+/// The most held-out seeds of an evaluation (each is a closed loop per candidate).
+pub const MAX_EVALUATION_SEEDS: usize = 10_000;
+
+/// The most phase harmonics of the policy gradient's value features.
+pub const MAX_HARMONICS: usize = 64;
+
+/// Each value at most `max` in magnitude (and finite).
+fn at_most(field: &str, values: &[f64], max: f64) -> Result<(), ScenarioError> {
+    finite(field, values)?;
+    for (i, v) in values.iter().enumerate() {
+        if v.abs() > max {
+            let name = if values.len() == 1 {
+                field.to_string()
+            } else {
+                format!("{field}[{i}]")
+            };
+            return Err(invalid(
+                name,
+                format!("must be at most {max:e} in magnitude, got {v:e}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn length(field: &str, len: usize, want: usize, why: &str) -> Result<(), ScenarioError> {
     if len == want {
         Ok(())
@@ -606,19 +660,39 @@ impl Scenario {
     /// [`ScenarioError::Invalid`] naming the first offending field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         positive("sampling_time", &[self.sampling_time])?;
-        if self.horizon == 0 {
-            return Err(invalid("horizon", "must be at least 1"));
+        let [ts_min, ts_max] = SAMPLING_TIME_RANGE;
+        if !(ts_min..=ts_max).contains(&self.sampling_time) {
+            return Err(invalid(
+                "sampling_time",
+                format!(
+                    "must be in [{ts_min:e}, {ts_max:e}] s, got {:e}",
+                    self.sampling_time
+                ),
+            ));
+        }
+        if self.horizon == 0 || self.horizon > MAX_HORIZON {
+            return Err(invalid(
+                "horizon",
+                format!("must be between 1 and {MAX_HORIZON}, got {}", self.horizon),
+            ));
         }
         if self.laps == 0 {
             return Err(invalid("laps", "must be at least 1"));
         }
-        finite("initial_state", &self.initial_state)?;
+        at_most("initial_state", &self.initial_state, MAX_MAGNITUDE)?;
 
         let r = &self.reference;
-        finite("reference.center", &r.center)?;
+        at_most("reference.center", &r.center, MAX_MAGNITUDE)?;
         positive("reference.amplitude", &r.amplitude)?;
-        if r.lap_steps == 0 {
-            return Err(invalid("reference.lap_steps", "must be at least 1"));
+        at_most("reference.amplitude", &r.amplitude, MAX_MAGNITUDE)?;
+        if r.lap_steps < MIN_LAP_STEPS {
+            return Err(invalid(
+                "reference.lap_steps",
+                format!(
+                    "must be at least {MIN_LAP_STEPS} (the path turns twice a lap), got {}",
+                    r.lap_steps
+                ),
+            ));
         }
         let max = crate::closed_loop::MAX_RUN_STEPS;
         if self.laps.checked_mul(r.lap_steps).is_none_or(|n| n > max) {
@@ -644,14 +718,23 @@ impl Scenario {
             return Err(invalid("obstacles", "must hold at least one obstacle"));
         }
         for (j, ob) in self.obstacles.iter().enumerate() {
-            finite(&format!("obstacles[{j}].center"), &ob.center)?;
+            at_most(&format!("obstacles[{j}].center"), &ob.center, MAX_MAGNITUDE)?;
             positive(&format!("obstacles[{j}].radii"), &ob.radii)?;
+            at_most(&format!("obstacles[{j}].radii"), &ob.radii, MAX_MAGNITUDE)?;
+            for (i, r) in ob.radii.iter().enumerate() {
+                if *r < MIN_OBSTACLE_RADIUS {
+                    return Err(invalid(
+                        format!("obstacles[{j}].radii[{i}]"),
+                        format!("must be at least {MIN_OBSTACLE_RADIUS:e} m, got {r:e}"),
+                    ));
+                }
+            }
         }
         let nh = self.obstacles.len();
 
         let b = &self.input_bounds;
-        finite("input_bounds.lower", &b.lower)?;
-        finite("input_bounds.upper", &b.upper)?;
+        at_most("input_bounds.lower", &b.lower, MAX_MAGNITUDE)?;
+        at_most("input_bounds.upper", &b.upper, MAX_MAGNITUDE)?;
         for i in 0..2 {
             if b.lower[i] > b.upper[i] {
                 return Err(invalid(
@@ -666,8 +749,11 @@ impl Scenario {
 
         let c = &self.cost;
         non_negative("cost.state_weights", &c.state_weights)?;
+        at_most("cost.state_weights", &c.state_weights, MAX_WEIGHT)?;
         non_negative("cost.input_weights", &c.input_weights)?;
+        at_most("cost.input_weights", &c.input_weights, MAX_WEIGHT)?;
         non_negative("cost.terminal_weights", &c.terminal_weights)?;
+        at_most("cost.terminal_weights", &c.terminal_weights, MAX_WEIGHT)?;
         positive("cost.discount", &[c.discount])?;
         if c.discount > 1.0 {
             return Err(invalid(
@@ -682,6 +768,7 @@ impl Scenario {
             "one per obstacle",
         )?;
         non_negative("cost.violation_weights", &c.violation_weights)?;
+        at_most("cost.violation_weights", &c.violation_weights, MAX_WEIGHT)?;
         length(
             "cost.slack_weights",
             c.slack_weights.len(),
@@ -689,6 +776,7 @@ impl Scenario {
             "one per obstacle",
         )?;
         non_negative("cost.slack_weights", &c.slack_weights)?;
+        at_most("cost.slack_weights", &c.slack_weights, MAX_WEIGHT)?;
         length(
             "cost.terminal_slack_weights",
             c.terminal_slack_weights.len(),
@@ -696,16 +784,24 @@ impl Scenario {
             "one per obstacle",
         )?;
         non_negative("cost.terminal_slack_weights", &c.terminal_slack_weights)?;
+        at_most(
+            "cost.terminal_slack_weights",
+            &c.terminal_slack_weights,
+            MAX_WEIGHT,
+        )?;
 
         positive("robust.sqrt_eps", &[self.robust.sqrt_eps])?;
+        at_most("robust.sqrt_eps", &[self.robust.sqrt_eps], MAX_MAGNITUDE)?;
         if let Feedback::Constant(k) = &self.robust.feedback {
-            finite("robust.feedback.Constant", k)?;
+            at_most("robust.feedback.Constant", k, MAX_MAGNITUDE)?;
         }
 
         non_negative("noise.std_d1", &[self.noise.std_d1])?;
         non_negative("noise.std_d2", &[self.noise.std_d2])?;
-        finite("noise.mean_d1", &[self.noise.mean_d1])?;
-        finite("noise.mean_d2", &[self.noise.mean_d2])?;
+        at_most("noise.std_d1", &[self.noise.std_d1], MAX_MAGNITUDE)?;
+        at_most("noise.std_d2", &[self.noise.std_d2], MAX_MAGNITUDE)?;
+        at_most("noise.mean_d1", &[self.noise.mean_d1], MAX_MAGNITUDE)?;
+        at_most("noise.mean_d2", &[self.noise.mean_d2], MAX_MAGNITUDE)?;
 
         self.theta.validate(self.horizon)?;
 
@@ -715,27 +811,68 @@ impl Scenario {
         }
         positive("learning.step_size", &[l.step_size])?;
         positive("learning.paper_step_size", &[l.paper_step_size])?;
+        at_most("learning.step_size", &[l.step_size], MAX_MAGNITUDE)?;
+        at_most(
+            "learning.paper_step_size",
+            &[l.paper_step_size],
+            MAX_MAGNITUDE,
+        )?;
         if let Some(r) = l.max_step_norm {
             positive("learning.max_step_norm", &[r])?;
+            at_most("learning.max_step_norm", &[r], MAX_MAGNITUDE)?;
         }
         non_negative("learning.exploration_std", &l.exploration_std)?;
+        at_most(
+            "learning.exploration_std",
+            &l.exploration_std,
+            MAX_MAGNITUDE,
+        )?;
         let g = &l.dpg;
         if g.batch_size == 0 {
             return Err(invalid("learning.dpg.batch_size", "must be at least 1"));
         }
         positive("learning.dpg.step_size", &[g.step_size])?;
+        at_most("learning.dpg.step_size", &[g.step_size], MAX_MAGNITUDE)?;
         positive("learning.dpg.step_size_decay", &[g.step_size_decay])?;
+        at_most(
+            "learning.dpg.step_size_decay",
+            &[g.step_size_decay],
+            MAX_MAGNITUDE,
+        )?;
         non_negative("learning.dpg.exploration_std", &g.exploration_std)?;
+        at_most(
+            "learning.dpg.exploration_std",
+            &g.exploration_std,
+            MAX_MAGNITUDE,
+        )?;
         positive("learning.dpg.exploration_decay", &[g.exploration_decay])?;
+        at_most(
+            "learning.dpg.exploration_decay",
+            &[g.exploration_decay],
+            MAX_MAGNITUDE,
+        )?;
         non_negative("learning.dpg.damping", &[g.damping])?;
+        at_most("learning.dpg.damping", &[g.damping], MAX_WEIGHT)?;
         if let Some(r) = g.max_policy_change {
             positive("learning.dpg.max_policy_change", &[r])?;
+            at_most("learning.dpg.max_policy_change", &[r], MAX_MAGNITUDE)?;
         }
         non_negative("learning.dpg.trace_decay", &[g.trace_decay])?;
         if g.trace_decay > 1.0 {
             return Err(invalid(
                 "learning.dpg.trace_decay",
                 format!("must be in [0, 1], got {}", g.trace_decay),
+            ));
+        }
+        let most = MAX_HARMONICS.min((r.lap_steps - 1) / 2);
+        if g.harmonics > most {
+            return Err(invalid(
+                "learning.dpg.harmonics",
+                format!(
+                    "must be at most {most} (at most {MAX_HARMONICS}, and below half the \
+                     lap's {} samples), got {}",
+                    r.lap_steps, g.harmonics
+                ),
             ));
         }
         non_negative("learning.dpg.critic_memory", &[g.critic_memory])?;
@@ -762,11 +899,34 @@ impl Scenario {
                 "leaves no room for the seeds after it (u64 overflow)",
             ));
         }
+        if e.seeds > MAX_EVALUATION_SEEDS {
+            return Err(invalid(
+                "evaluation.seeds",
+                format!("must be at most {MAX_EVALUATION_SEEDS}, got {}", e.seeds),
+            ));
+        }
         if e.laps == Some(0) {
             return Err(invalid("evaluation.laps", "must be at least 1"));
         }
+        if let Some(laps) = e.laps
+            && laps.checked_mul(r.lap_steps).is_none_or(|n| n > max)
+        {
+            return Err(invalid(
+                "evaluation.laps",
+                format!(
+                    "{laps} laps of {} steps exceed the {max} steps a run may have",
+                    r.lap_steps
+                ),
+            ));
+        }
         non_negative("evaluation.sweep_sigma", &e.sweep_sigma)?;
+        at_most("evaluation.sweep_sigma", &e.sweep_sigma, MAX_MAGNITUDE)?;
         non_negative("evaluation.sweep_lambda_scale", &e.sweep_lambda_scale)?;
+        at_most(
+            "evaluation.sweep_lambda_scale",
+            &e.sweep_lambda_scale,
+            MAX_MAGNITUDE,
+        )?;
         Ok(())
     }
 

@@ -59,6 +59,7 @@ fn each_invalid_field_gets_its_own_error() {
         ("sampling_time", Box::new(|s| s.sampling_time = 0.0)),
         ("sampling_time", Box::new(|s| s.sampling_time = f64::NAN)),
         ("horizon", Box::new(|s| s.horizon = 0)),
+        ("horizon", Box::new(|s| s.horizon = 1_000_000)),
         ("laps", Box::new(|s| s.laps = 0)),
         (
             "initial_state[2]",
@@ -149,6 +150,70 @@ fn each_invalid_field_gets_its_own_error() {
         (
             "learning.exploration_std[1]",
             Box::new(|s| s.learning.exploration_std[1] = -0.1),
+        ),
+        // Finite values beyond any physical meaning, which would overflow to inf or NaN.
+        ("sampling_time", Box::new(|s| s.sampling_time = 1e308)),
+        ("sampling_time", Box::new(|s| s.sampling_time = 1e-300)),
+        (
+            "reference.amplitude[0]",
+            Box::new(|s| s.reference.amplitude[0] = 1e308),
+        ),
+        (
+            "reference.center[1]",
+            Box::new(|s| s.reference.center[1] = -1e200),
+        ),
+        ("initial_state[0]", Box::new(|s| s.initial_state[0] = 1e300)),
+        ("noise.std_d1", Box::new(|s| s.noise.std_d1 = 1e308)),
+        ("noise.mean_d2", Box::new(|s| s.noise.mean_d2 = -1e100)),
+        (
+            "obstacles[0].radii[1]",
+            Box::new(|s| s.obstacles[0].radii[1] = 1e-300),
+        ),
+        (
+            "obstacles[1].center[0]",
+            Box::new(|s| s.obstacles[1].center[0] = 1e308),
+        ),
+        (
+            "input_bounds.upper[0]",
+            Box::new(|s| s.input_bounds.upper[0] = 1e308),
+        ),
+        (
+            "cost.state_weights[2]",
+            Box::new(|s| s.cost.state_weights[2] = 1e300),
+        ),
+        ("theta.m[0]", Box::new(|s| s.theta.m[0] = 1e308)),
+        ("theta.sigma[3]", Box::new(|s| s.theta.sigma[3] = 1e20)),
+        (
+            "learning.step_size",
+            Box::new(|s| s.learning.step_size = 1e308),
+        ),
+        // A lap of one or two samples (the path's y component turns twice a lap).
+        (
+            "reference.lap_steps",
+            Box::new(|s| s.reference.lap_steps = 1),
+        ),
+        (
+            "reference.lap_steps",
+            Box::new(|s| s.reference.lap_steps = 2),
+        ),
+        (
+            "learning.dpg.harmonics",
+            Box::new(|s| s.learning.dpg.harmonics = 1_000_000_000),
+        ),
+        (
+            "learning.dpg.harmonics",
+            Box::new(|s| {
+                s.reference.lap_steps = 9;
+                s.laps = 1;
+            }),
+        ),
+        (
+            "evaluation.seeds",
+            Box::new(|s| s.evaluation.seeds = usize::MAX),
+        ),
+        (
+            "evaluation.laps",
+            Box::new(|s| s.evaluation.laps = Some(usize::MAX / 100)),
         ),
     ];
     for (want, mutate) in cases {
