@@ -197,7 +197,8 @@ fn update_numbers_that_would_wrap_are_refused() {
 fn an_ocp_error_from_scenario_data_names_the_scenario_field() {
     // Values `validate` would refuse, put past it: the OCP's refusal names the field of
     // the scenario, not only the OCP's own option.
-    let cases: [(&str, Box<dyn Fn(&mut Scenario)>); 4] = [
+    type Edit = Box<dyn Fn(&mut Scenario)>;
+    let cases: [(&str, Edit); 4] = [
         (
             "robust.sqrt_eps",
             Box::new(|s| s.robust.sqrt_eps = f64::NAN),
