@@ -76,8 +76,11 @@ fn files_with_a_byte_order_mark_or_crlf_line_ends_load() {
     let theta = d.join("theta.ron");
     let theta_text = rl_rnmpc::learn::theta_ron(original.horizon, &original.theta.to_canonical())
         .expect("theta as RON");
-    std::fs::write(&theta, format!("\u{feff}{}", theta_text.replace('\n', "\r\n")))
-        .expect("write");
+    std::fs::write(
+        &theta,
+        format!("\u{feff}{}", theta_text.replace('\n', "\r\n")),
+    )
+    .expect("write");
     let o = bin()
         .arg("solve")
         .arg("--scenario")
@@ -122,5 +125,9 @@ fn a_negative_option_value_is_judged_as_a_value() {
         .args(["solve", "--state", "-1,-2,-0.5", "--k0", "0", "--json"])
         .output()
         .expect("run the binary");
-    assert!(o.status.code().is_some_and(|c| c == 0 || c == 3), "{}", stderr(&o));
+    assert!(
+        o.status.code().is_some_and(|c| c == 0 || c == 3),
+        "{}",
+        stderr(&o)
+    );
 }

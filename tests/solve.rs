@@ -1,7 +1,6 @@
 //! `rl-rnmpc solve`'s report: a converged `V` solve carries the policy's sensitivities,
 //! a `Q` solve none, and a solve that does not converge reports no value at all.
 
-
 use rl_rnmpc::solve::{SolveOptions, solve};
 use rnmpc_ocp::ocp::Scheme;
 

@@ -185,7 +185,9 @@ fn check_prerequisites() -> Result<(), String> {
         Ok(())
     } else {
         eprintln!("{}", String::from_utf8_lossy(&log));
-        Err(format!("installing failed (apt's output above): run `{command}` yourself"))
+        Err(format!(
+            "installing failed (apt's output above): run `{command}` yourself"
+        ))
     }
 }
 
