@@ -26,6 +26,15 @@ use crate::AppError;
 use crate::learn::LearningConfig;
 use crate::mpc::{StatusCounts, WorkspaceMemory};
 
+/// The most solves of one NLP a learning step can make (a warm solve, its retries, the
+/// one-off ladder of up to 10 reference steps and its continuation), with room to spare:
+/// the bound of a checkpoint's solve counters.
+pub const MAX_SOLVES_PER_STEP: usize = 1000;
+
+/// The most interior-point iterations of one solve (restoration included), with room to
+/// spare: the bound of a checkpoint's iteration counters.
+pub const MAX_ITERATIONS_PER_SOLVE: usize = 100_000;
+
 /// The version of the checkpoint format written by this build.
 pub const CHECKPOINT_FORMAT: u32 = 1;
 
@@ -695,6 +704,49 @@ impl LearningCheckpoint {
                      the lap's",
                 ));
             }
+        }
+        // A step makes a handful of solves of each NLP (retries and the one-off ladder
+        // included), each of at most a few thousand iterations: counters beyond these
+        // bounds are damage, not a run's history.
+        for (name, w) in [
+            ("policy", &self.policy),
+            ("action_value", &self.action_value),
+        ] {
+            let solves = w
+                .solved
+                .checked_add(w.acceptable)
+                .and_then(|n| n.checked_add(w.failed));
+            let most = self
+                .step
+                .saturating_add(1)
+                .saturating_mul(MAX_SOLVES_PER_STEP);
+            if solves.is_none_or(|n| n > most) {
+                return Err(invalid(
+                    &format!("{name}.solved"),
+                    format!(
+                        "{} + {} + {} solves in {} steps (at most {MAX_SOLVES_PER_STEP} a step)",
+                        w.solved, w.acceptable, w.failed, self.step
+                    ),
+                ));
+            }
+            if w.iterations > most.saturating_mul(MAX_ITERATIONS_PER_SOLVE) {
+                return Err(invalid(
+                    &format!("{name}.iterations"),
+                    format!(
+                        "{} iterations in {} steps (at most {MAX_ITERATIONS_PER_SOLVE} a solve)",
+                        w.iterations, self.step
+                    ),
+                ));
+            }
+        }
+        if self.failed_solves > self.step.saturating_add(1).saturating_mul(4) {
+            return Err(invalid(
+                "failed_solves",
+                format!(
+                    "{} failed evaluations in {} steps (at most 4 a step)",
+                    self.failed_solves, self.step
+                ),
+            ));
         }
         if self.fallback_plan.len() > scenario.horizon
             || self.fallback_plan.iter().flatten().any(|v| !v.is_finite())

@@ -178,17 +178,20 @@ pub struct StatusCounts {
 
 impl StatusCounts {
     fn record(&mut self, status: Status, iterations: usize) {
+        // Saturating: a counter restored from a damaged checkpoint must not stop a run.
         match status {
-            Status::Solved => self.solved += 1,
-            Status::SolvedToAcceptableLevel => self.acceptable += 1,
-            _ => self.failed += 1,
+            Status::Solved => self.solved = self.solved.saturating_add(1),
+            Status::SolvedToAcceptableLevel => self.acceptable = self.acceptable.saturating_add(1),
+            _ => self.failed = self.failed.saturating_add(1),
         }
-        self.iterations += iterations;
+        self.iterations = self.iterations.saturating_add(iterations);
     }
 
     /// Number of solves.
     pub fn total(&self) -> usize {
-        self.solved + self.acceptable + self.failed
+        self.solved
+            .saturating_add(self.acceptable)
+            .saturating_add(self.failed)
     }
 }
 

@@ -91,7 +91,12 @@ pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, Ap
     let theta = match ron::from_str::<Vec<f64>>(text) {
         Ok(v) => v,
         Err(plain) => match ron::from_str::<ThetaSpec>(text) {
-            Ok(spec) => spec.to_canonical(),
+            // The structured form is checked part by part (`theta.sigma` has 14 entries;
+            // the horizon needs 15).
+            Ok(spec) => {
+                spec.validate(horizon).map_err(|e| theta_error(path, e))?;
+                spec.to_canonical()
+            }
             Err(structured) => {
                 return Err(AppError::Theta {
                     path: path.display().to_string(),
@@ -116,14 +121,19 @@ pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, Ap
     }
     ThetaSpec::from_canonical(horizon, &theta)
         .and_then(|spec| spec.validate(horizon))
-        .map_err(|e| AppError::Theta {
-            path: path.display().to_string(),
-            reason: match e {
-                wmr_sim::ScenarioError::Invalid { field, reason } => format!("`{field}` {reason}"),
-                other => other.to_string(),
-            },
-        })?;
+        .map_err(|e| theta_error(path, e))?;
     Ok(theta)
+}
+
+/// A theta file's validation error, naming the entry (`theta.sigma[3]`).
+fn theta_error(path: &std::path::Path, e: wmr_sim::ScenarioError) -> AppError {
+    AppError::Theta {
+        path: path.display().to_string(),
+        reason: match e {
+            wmr_sim::ScenarioError::Invalid { field, reason } => format!("`{field}` {reason}"),
+            other => other.to_string(),
+        },
+    }
 }
 
 /// Runs the solve.
