@@ -369,13 +369,22 @@ pub fn scheme_name(scheme: Scheme) -> &'static str {
 pub fn thread_pool(jobs: Option<usize>) -> Result<rayon::ThreadPool, AppError> {
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(j) = jobs {
-        pool = pool.num_threads(j.max(1));
+        if !(1..=MAX_JOBS).contains(&j) {
+            return Err(AppError::Argument {
+                argument: "--jobs".into(),
+                reason: format!("must be between 1 and {MAX_JOBS}, got {j}"),
+            });
+        }
+        pool = pool.num_threads(j);
     }
     pool.build().map_err(|e| AppError::Argument {
         argument: "--jobs".into(),
         reason: e.to_string(),
     })
 }
+
+/// The most worker threads a command may ask for.
+pub const MAX_JOBS: usize = 1024;
 
 /// Options of [`evaluate`].
 #[derive(Debug, Clone)]

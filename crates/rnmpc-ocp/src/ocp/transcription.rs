@@ -1185,7 +1185,7 @@ where
                     return Err(OcpError::InvalidData {
                         what: "action",
                         reason: format!(
-                            "entry {i} = {} lies outside the input bounds [{}, {}]",
+                            "entry {i} = {:e} lies outside the input bounds [{}, {}]",
                             a[i], cfg.input_lower[i], cfg.input_upper[i]
                         ),
                     });
