@@ -1,0 +1,221 @@
+use super::*;
+
+impl Ipm {
+    /// Writes the KKT values: Hessian (if `use_hess`), `Sigma` (if `use_sigma`),
+    /// `delta_w`, `delta_c`; also `dfac = D_s`.
+    pub fn assemble(&mut self, use_hess: bool, use_sigma: bool, dw: f64, dc: f64) {
+        let kkt = &mut self.kkt;
+        kkt.values.fill(0.0);
+        if use_hess {
+            for (p, &slot) in kkt.hess_slot.iter().enumerate() {
+                if slot != NONE {
+                    kkt.values[slot] += self.hess_vals[p];
+                }
+            }
+        }
+        for (p, &slot) in kkt.jac_slot.iter().enumerate() {
+            if slot != NONE {
+                kkt.values[slot] += self.jac_vals[p];
+            }
+        }
+        for j in 0..self.nf {
+            let mut d = dw;
+            if use_sigma {
+                if self.hl[j] {
+                    d += self.zl[j] / (self.x[j] - self.xl[j]);
+                }
+                if self.hu[j] {
+                    d += self.zu[j] / (self.xu[j] - self.x[j]);
+                }
+            }
+            kkt.values[kkt.diag_slot[j]] += d;
+        }
+        for k in 0..self.ma {
+            let dk = if self.is_eq[k] {
+                0.0
+            } else {
+                let mut sig = 0.0;
+                if use_sigma {
+                    if self.hdl[k] {
+                        sig += self.vl[k] / (self.s[k] - self.dl[k]);
+                    }
+                    if self.hdu[k] {
+                        sig += self.vu[k] / (self.du[k] - self.s[k]);
+                    }
+                }
+                1.0 / (sig + dw)
+            };
+            self.dfac[k] = dk;
+            kkt.values[kkt.diag_slot[self.nf + k]] -= dk + dc;
+        }
+    }
+
+    /// `rhs <- [rx ; rg + D_s rs]`, the reduced right-hand side of the full system.
+    pub(super) fn reduced_rhs(&mut self) {
+        let nf = self.nf;
+        self.rhs[..nf].copy_from_slice(&self.rx);
+        for k in 0..self.ma {
+            self.rhs[nf + k] = self.rg[k]
+                + if self.is_eq[k] {
+                    0.0
+                } else {
+                    self.rs[k] * self.dfac[k]
+                };
+        }
+    }
+
+    /// `dx, ds, dy` from the reduced solution `sol` (or the SOC buffers).
+    pub(super) fn recover_full(&mut self, soc: bool) {
+        let nf = self.nf;
+        let (dx, ds, dy) = if soc {
+            (&mut self.dx_c, &mut self.ds_c, &mut self.dy_c)
+        } else {
+            (&mut self.dx, &mut self.ds, &mut self.dy)
+        };
+        dx.copy_from_slice(&self.sol[..nf]);
+        for k in 0..self.ma {
+            dy[k] = self.sol[nf + k];
+            ds[k] = if self.is_eq[k] {
+                0.0
+            } else {
+                self.dfac[k] * (self.rs[k] + dy[k])
+            };
+        }
+    }
+
+    /// [`Ipm::solve_full`] of a probing direction: one solve, no residual check or
+    /// refinement (IPOPT's `allow_inexact`). False when the factor is unusable or the
+    /// solution is not finite.
+    pub(super) fn solve_full_inexact(&mut self) -> bool {
+        self.reduced_rhs();
+        let t = Instant::now();
+        let ok = self.kkt.solve_unrefined(&self.rhs, &mut self.sol);
+        self.stats.time_factorization += t.elapsed().as_secs_f64();
+        if !ok || self.sol.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.recover_full(false);
+        true
+    }
+
+    /// Solves the full (slack-including) system for right-hand sides `rx, rs, rg`
+    /// into `dx, ds, dy` (or the SOC buffers). False when the solve is unusable.
+    pub(super) fn solve_full(&mut self, set: &Settings, soc: bool) -> bool {
+        self.reduced_rhs();
+        let t = Instant::now();
+        let rel = self.kkt.solve_refined(
+            &self.rhs,
+            &mut self.sol,
+            set.max_refinement_steps,
+            REFINEMENT_TOL,
+        );
+        self.stats.time_factorization += t.elapsed().as_secs_f64();
+        self.last_rel = rel;
+        if !rel.is_finite() || rel > 1e-5 || self.sol.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.recover_full(soc);
+        true
+    }
+
+    /// Newton right-hand side for barrier `mu` (0: affine-scaling), then the direction
+    /// including the bound multipliers.
+    /// Needs `jty` fresh: every caller runs in an iteration after [`Ipm::errors`], which
+    /// computes it, with `y` and the Jacobian unchanged since.
+    ///
+    /// `inexact` (the mu oracles' probing directions, IPOPT's `allow_inexact`): one solve
+    /// with the current factor, without the residual check, refinement or
+    /// refactorisation; the step's direction, taken afterwards, has them all.
+    pub(super) fn compute_direction(&mut self, mu: f64, set: &Settings, inexact: bool) -> bool {
+        let kd = KAPPA_D * mu;
+        for j in 0..self.nf {
+            let mut r = self.grad[j] + self.jty[j];
+            if self.hl[j] {
+                r -= mu / (self.x[j] - self.xl[j]);
+                if !self.hu[j] {
+                    r += kd;
+                }
+            }
+            if self.hu[j] {
+                r += mu / (self.xu[j] - self.x[j]);
+                if !self.hl[j] {
+                    r -= kd;
+                }
+            }
+            self.rx[j] = -r;
+        }
+        for k in 0..self.ma {
+            self.rg[k] = -self.cres[k];
+            self.rs[k] = 0.0;
+            if self.is_eq[k] {
+                continue;
+            }
+            let mut r = -self.y[k];
+            if self.hdl[k] {
+                r -= mu / (self.s[k] - self.dl[k]);
+                if !self.hdu[k] {
+                    r += kd;
+                }
+            }
+            if self.hdu[k] {
+                r += mu / (self.du[k] - self.s[k]);
+                if !self.hdl[k] {
+                    r -= kd;
+                }
+            }
+            self.rs[k] = -r;
+        }
+        if inexact {
+            if !self.solve_full_inexact() {
+                return false;
+            }
+            self.bound_mult_steps(mu);
+            return true;
+        }
+        // IPOPT's "pretend singular": a Newton system that refinement cannot solve to
+        // PRETEND_SINGULAR_REL is refactorised with a larger delta_w
+        let mut ok = self.solve_full(set, false);
+        while !ok || self.last_rel > PRETEND_SINGULAR_REL {
+            if !self.refactor_with_larger_dw() {
+                break;
+            }
+            ok = self.solve_full(set, false);
+        }
+        if !ok {
+            return false;
+        }
+        self.bound_mult_steps(mu);
+        true
+    }
+
+    pub(super) fn bound_mult_steps(&mut self, mu: f64) {
+        for j in 0..self.nf {
+            self.dzl[j] = if self.hl[j] {
+                let sl = self.x[j] - self.xl[j];
+                mu / sl - self.zl[j] - self.zl[j] / sl * self.dx[j]
+            } else {
+                0.0
+            };
+            self.dzu[j] = if self.hu[j] {
+                let su = self.xu[j] - self.x[j];
+                mu / su - self.zu[j] + self.zu[j] / su * self.dx[j]
+            } else {
+                0.0
+            };
+        }
+        for k in 0..self.ma {
+            self.dvl[k] = if self.hdl[k] {
+                let sl = self.s[k] - self.dl[k];
+                mu / sl - self.vl[k] - self.vl[k] / sl * self.ds[k]
+            } else {
+                0.0
+            };
+            self.dvu[k] = if self.hdu[k] {
+                let su = self.du[k] - self.s[k];
+                mu / su - self.vu[k] + self.vu[k] / su * self.ds[k]
+            } else {
+                0.0
+            };
+        }
+    }
+}

@@ -1,0 +1,363 @@
+use super::*;
+
+impl Ipm {
+    /// Barrier objective `phi_mu` at the given free-variable point and slacks.
+    pub fn barrier(&self, f: f64, x: &[f64], s: &[f64], mu: f64) -> f64 {
+        let mut phi = f;
+        let kd = KAPPA_D * mu;
+        for j in 0..self.nf {
+            if self.hl[j] {
+                let sl = x[j] - self.xl[j];
+                phi -= mu * sl.ln();
+                if !self.hu[j] {
+                    phi += kd * sl;
+                }
+            }
+            if self.hu[j] {
+                let su = self.xu[j] - x[j];
+                phi -= mu * su.ln();
+                if !self.hl[j] {
+                    phi += kd * su;
+                }
+            }
+        }
+        for k in 0..self.ma {
+            if self.hdl[k] {
+                let sl = s[k] - self.dl[k];
+                phi -= mu * sl.ln();
+                if !self.hdu[k] {
+                    phi += kd * sl;
+                }
+            }
+            if self.hdu[k] {
+                let su = self.du[k] - s[k];
+                phi -= mu * su.ln();
+                if !self.hdl[k] {
+                    phi += kd * su;
+                }
+            }
+        }
+        if phi.is_nan() { f64::INFINITY } else { phi }
+    }
+
+    pub(super) fn barrier_directional(&self, mu: f64, dx: &[f64], ds: &[f64]) -> f64 {
+        let kd = KAPPA_D * mu;
+        let mut d = 0.0;
+        for j in 0..self.nf {
+            let mut g = self.grad[j];
+            if self.hl[j] {
+                g -= mu / (self.x[j] - self.xl[j]);
+                if !self.hu[j] {
+                    g += kd;
+                }
+            }
+            if self.hu[j] {
+                g += mu / (self.xu[j] - self.x[j]);
+                if !self.hl[j] {
+                    g -= kd;
+                }
+            }
+            d += g * dx[j];
+        }
+        for k in 0..self.ma {
+            if self.is_eq[k] {
+                continue;
+            }
+            let mut g = 0.0;
+            if self.hdl[k] {
+                g -= mu / (self.s[k] - self.dl[k]);
+                if !self.hdu[k] {
+                    g += kd;
+                }
+            }
+            if self.hdu[k] {
+                g += mu / (self.du[k] - self.s[k]);
+                if !self.hdl[k] {
+                    g -= kd;
+                }
+            }
+            d += g * ds[k];
+        }
+        d
+    }
+
+    /// Largest `alpha <= 1` keeping the primal slacks above `(1 - tau)` times their value.
+    pub(super) fn ftb_primal(&self, tau: f64, dx: &[f64], ds: &[f64]) -> f64 {
+        let mut a: f64 = 1.0;
+        for j in 0..self.nf {
+            if self.hl[j] && dx[j] < 0.0 {
+                a = a.min(-tau * (self.x[j] - self.xl[j]) / dx[j]);
+            }
+            if self.hu[j] && dx[j] > 0.0 {
+                a = a.min(tau * (self.xu[j] - self.x[j]) / dx[j]);
+            }
+        }
+        for k in 0..self.ma {
+            if self.hdl[k] && ds[k] < 0.0 {
+                a = a.min(-tau * (self.s[k] - self.dl[k]) / ds[k]);
+            }
+            if self.hdu[k] && ds[k] > 0.0 {
+                a = a.min(tau * (self.du[k] - self.s[k]) / ds[k]);
+            }
+        }
+        a
+    }
+
+    pub(super) fn ftb_dual(&self, tau: f64) -> f64 {
+        let mut a: f64 = 1.0;
+        let upd = |a: &mut f64, z: f64, dz: f64| {
+            if dz < 0.0 {
+                *a = a.min(-tau * z / dz);
+            }
+        };
+        for j in 0..self.nf {
+            if self.hl[j] {
+                upd(&mut a, self.zl[j], self.dzl[j]);
+            }
+            if self.hu[j] {
+                upd(&mut a, self.zu[j], self.dzu[j]);
+            }
+        }
+        for k in 0..self.ma {
+            if self.hdl[k] {
+                upd(&mut a, self.vl[k], self.dvl[k]);
+            }
+            if self.hdu[k] {
+                upd(&mut a, self.vu[k], self.dvu[k]);
+            }
+        }
+        a
+    }
+
+    /// True when `(theta, phi)` is not dominated by a filter entry.
+    pub fn filter_acceptable(&self, theta: f64, phi: f64) -> bool {
+        self.filter.iter().all(|&(tf, pf)| theta < tf || phi < pf)
+    }
+
+    /// Adds the margin-shifted pair of `(theta, phi)` to the filter.
+    pub fn augment_filter(&mut self, theta: f64, phi: f64) {
+        let t = (1.0 - GAMMA_THETA) * theta;
+        let p = phi - GAMMA_PHI * theta;
+        self.filter.retain(|&(tf, pf)| !(tf >= t && pf >= p));
+        if self.filter.len() == self.filter.capacity() {
+            // keep the allocation-free promise: drop the entry with the largest theta
+            if let Some(pos) = (0..self.filter.len())
+                .max_by(|&a, &b| self.filter[a].0.total_cmp(&self.filter[b].0))
+            {
+                self.filter.swap_remove(pos);
+            }
+        }
+        self.filter.push((t, p));
+    }
+
+    /// Augments the filter with the current point (before entering restoration).
+    pub fn augment_filter_current(&mut self) {
+        let th = self.theta();
+        let phi = self.barrier(self.f, &self.x, &self.s, self.mu);
+        self.augment_filter(th, phi);
+    }
+
+    pub(super) fn set_trial(&mut self, alpha: f64, soc: bool) {
+        let (dx, ds) = if soc {
+            (&self.dx_c, &self.ds_c)
+        } else {
+            (&self.dx, &self.ds)
+        };
+        for j in 0..self.nf {
+            self.x_t[j] = self.x[j] + alpha * dx[j];
+        }
+        for k in 0..self.ma {
+            self.s_t[k] = self.s[k] + alpha * ds[k];
+        }
+    }
+
+    /// Evaluates `f, g` at the trial point; returns `(theta, phi)` or `None`.
+    pub(super) fn eval_trial(&mut self, prob: &mut dyn Nlp) -> Option<(f64, f64)> {
+        if !self.eval_f(prob, true) || !self.eval_g(prob, true) {
+            return None;
+        }
+        let th = Self::theta_of(&self.cres_t);
+        let phi = self.barrier(self.f_t, &self.x_t, &self.s_t, self.mu);
+        if th.is_finite() && phi.is_finite() {
+            Some((th, phi))
+        } else {
+            None
+        }
+    }
+
+    /// Acceptance test of Waechter-Biegler; returns (accepted, f-type step).
+    pub(super) fn acceptable(
+        &self,
+        alpha: f64,
+        theta: f64,
+        phi: f64,
+        gpd: f64,
+        th_t: f64,
+        phi_t: f64,
+    ) -> (bool, bool) {
+        if th_t > self.theta_max {
+            return (false, false);
+        }
+        if phi_t > phi + 10f64.powf(OBJ_MAX_INC) * phi.abs().max(1.0) {
+            return (false, false);
+        }
+        let switching = gpd < 0.0 && alpha * (-gpd).powf(S_PHI) > DELTA_SW * theta.powf(S_THETA);
+        let ftype = switching && theta <= self.theta_min;
+        let ok = if ftype {
+            phi_t <= phi + ETA_PHI * alpha * gpd + 10.0 * f64::EPSILON * phi.abs()
+        } else {
+            th_t <= (1.0 - GAMMA_THETA) * theta || phi_t <= phi - GAMMA_PHI * theta
+        };
+        (ok && self.filter_acceptable(th_t, phi_t), ftype)
+    }
+
+    /// Filter line search; on success the iterate is updated. Returns false when
+    /// `alpha < alpha_min` (restoration needed).
+    pub(super) fn line_search(&mut self, prob: &mut dyn Nlp, set: &Settings) -> bool {
+        let theta = self.theta();
+        let phi = self.barrier(self.f, &self.x, &self.s, self.mu);
+        let gpd = self.barrier_directional(self.mu, &self.dx, &self.ds);
+        let alpha_max = self.ftb_primal(self.tau, &self.dx, &self.ds);
+        let mut alpha_du = self.ftb_dual(self.tau);
+        let alpha_min = if gpd < 0.0 {
+            let mut a = GAMMA_THETA.min(GAMMA_PHI * theta / (-gpd));
+            if theta <= self.theta_min {
+                a = a.min(DELTA_SW * theta.powf(S_THETA) / (-gpd).powf(S_PHI));
+            }
+            GAMMA_ALPHA * a
+        } else {
+            GAMMA_ALPHA * GAMMA_THETA
+        };
+        // tiny step: accept the full step without the filter
+        let mut rel = 0.0f64;
+        for j in 0..self.nf {
+            rel = rel.max(self.dx[j].abs() / (1.0 + self.x[j].abs()));
+        }
+        for k in 0..self.ma {
+            rel = rel.max(self.ds[k].abs() / (1.0 + self.s[k].abs()));
+        }
+        let tiny = rel < 10.0 * f64::EPSILON && theta <= 1e-8_f64.max(set.constr_viol_tol * 1e-2);
+        let mut alpha = alpha_max;
+        let mut trials = 0usize;
+        let mut used_soc = false;
+        let mut ftype_step = false;
+        let mut accepted = false;
+        if tiny {
+            self.set_trial(alpha, false);
+            if self.eval_trial(prob).is_some() {
+                accepted = true;
+                ftype_step = true;
+                self.tiny_steps += 1;
+                self.force_mu_decrease = true;
+            }
+        } else {
+            self.tiny_steps = 0;
+        }
+        while !accepted {
+            self.set_trial(alpha, false);
+            let tr = self.eval_trial(prob);
+            if let Some((th_t, phi_t)) = tr {
+                let (ok, ft) = self.acceptable(alpha, theta, phi, gpd, th_t, phi_t);
+                if ok {
+                    ftype_step = ft;
+                    break;
+                }
+                if trials == 0 && th_t >= theta && set.max_soc > 0 && self.ma > 0 {
+                    // second-order corrections
+                    for k in 0..self.ma {
+                        self.c_soc[k] = alpha * self.cres[k] + self.cres_t[k];
+                    }
+                    let mut theta_old = theta;
+                    for _ in 0..set.max_soc {
+                        for k in 0..self.ma {
+                            self.rg[k] = -self.c_soc[k];
+                        }
+                        if !self.solve_full(set, true) {
+                            break;
+                        }
+                        let a_soc = self.ftb_primal(self.tau, &self.dx_c, &self.ds_c);
+                        self.set_trial(a_soc, true);
+                        let Some((th_s, phi_s)) = self.eval_trial(prob) else {
+                            break;
+                        };
+                        let (ok, ft) = self.acceptable(a_soc, theta, phi, gpd, th_s, phi_s);
+                        if ok {
+                            accepted = true;
+                            ftype_step = ft;
+                            used_soc = true;
+                            alpha = a_soc;
+                            break;
+                        }
+                        if th_s > KAPPA_SOC * theta_old {
+                            break;
+                        }
+                        theta_old = th_s;
+                        for k in 0..self.ma {
+                            self.c_soc[k] = a_soc * self.c_soc[k] + self.cres_t[k];
+                        }
+                    }
+                    // restore the constraint rhs of the main direction
+                    for k in 0..self.ma {
+                        self.rg[k] = -self.cres[k];
+                    }
+                    if accepted {
+                        break;
+                    }
+                }
+            }
+            trials += 1;
+            alpha *= 0.5;
+            if alpha < alpha_min {
+                return false;
+            }
+        }
+        if used_soc {
+            self.dx.copy_from_slice(&self.dx_c);
+            self.ds.copy_from_slice(&self.ds_c);
+            self.dy.copy_from_slice(&self.dy_c);
+            self.bound_mult_steps(self.mu);
+            alpha_du = self.ftb_dual(self.tau);
+        }
+        if !ftype_step {
+            self.augment_filter(theta, phi);
+        }
+        // accept
+        self.last_d_norm = inf_norm(&self.dx).max(inf_norm(&self.ds)) * 1.0;
+        std::mem::swap(&mut self.x, &mut self.x_t);
+        std::mem::swap(&mut self.s, &mut self.s_t);
+        std::mem::swap(&mut self.g_full, &mut self.g_t);
+        std::mem::swap(&mut self.cres, &mut self.cres_t);
+        self.f = self.f_t;
+        for k in 0..self.ma {
+            self.y[k] += alpha * self.dy[k];
+        }
+        let ks = set.kappa_sigma;
+        let mu = self.mu;
+        let safeguard = |z: f64, sl: f64| z.min(ks * mu / sl).max(mu / (ks * sl));
+        for j in 0..self.nf {
+            if self.hl[j] {
+                let z = self.zl[j] + alpha_du * self.dzl[j];
+                self.zl[j] = safeguard(z, self.x[j] - self.xl[j]);
+            }
+            if self.hu[j] {
+                let z = self.zu[j] + alpha_du * self.dzu[j];
+                self.zu[j] = safeguard(z, self.xu[j] - self.x[j]);
+            }
+        }
+        for k in 0..self.ma {
+            if self.hdl[k] {
+                let v = self.vl[k] + alpha_du * self.dvl[k];
+                self.vl[k] = safeguard(v, self.s[k] - self.dl[k]);
+            }
+            if self.hdu[k] {
+                let v = self.vu[k] + alpha_du * self.dvu[k];
+                self.vu[k] = safeguard(v, self.du[k] - self.s[k]);
+            }
+        }
+        self.last_alpha_pr = alpha;
+        self.last_alpha_du = alpha_du;
+        self.last_ls = trials;
+        self.last_soc = used_soc;
+        true
+    }
+}
