@@ -112,10 +112,11 @@ fn hock_schittkowski_monotone() {
 }
 
 /// Every unbounded variable paired with an equality row (the MPC's cold starts): the
-/// published optima but for one problem. HS027 (all three variables free, one equality
-/// through `x1` and `x3`) ends at `MaxIterations` with monotone mu (adaptive mu solves
-/// it; the cause was not looked into, `docs/solver.md`): one reason why `ZeroDiagonal`
-/// stays the solver's default.
+/// published optima on every problem with both barrier updates. HS027 (all three
+/// variables free, one equality through `x1` and `x3`) needs the second-order correction
+/// judged with the original step length, as IPOPT's `TrySecondOrderCorrection` does: with
+/// the corrected step's own length in the switching and Armijo conditions it ended at
+/// `MaxIterations` with monotone mu.
 #[test]
 fn hock_schittkowski_unbounded_pivot_pairs() {
     let mut all = Vec::new();
@@ -124,11 +125,7 @@ fn hock_schittkowski_unbounded_pivot_pairs() {
         eprintln!("{strategy:?}, unbounded pairs: {count} problems, {iters} iterations");
         all.extend(failures);
     }
-    let unexpected: Vec<&String> = all
-        .iter()
-        .filter(|l| !l.trim_start().starts_with("HS027 Monotone"))
-        .collect();
-    assert!(unexpected.is_empty(), "failures:\n{all:#?}");
+    assert!(all.is_empty(), "failures:\n{all:#?}");
 }
 
 #[test]

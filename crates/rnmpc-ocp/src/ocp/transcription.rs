@@ -439,8 +439,8 @@ where
         self.model
             .dynamics
             .jacobians(x, u, d, &mut xn, &mut a, &mut ju, &mut jd);
-        // A = df/dx - df/du K (the same rounding as before the shared helper existed:
-        // the closed loop near obstacle 3 is sensitive to it, docs/ocp.md).
+        // A = df/dx - df/du K, summed in this order (the closed loop near obstacle 3 is
+        // sensitive to its rounding, docs/ocp.md).
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
         for i in 0..nx {
             for j in 0..nx {

@@ -1,4 +1,29 @@
+//! The barrier parameter's update (IPOPT's `MuUpdate` and `MuOracle`).
+//!
+//! * Monotone (Fiacco-McCormick, Waechter and Biegler 2006 eq. 7): once the barrier
+//!   problem is solved to `E_mu <= kappa_epsilon mu`,
+//!   `mu+ = max(eps_tol / 10, min(kappa_mu mu, mu^theta_mu))`.
+//! * Adaptive (Nocedal, Waechter and Waltz 2009): `mu = sigma avg(compl)` each iteration,
+//!   with `sigma` from the probing oracle (Mehrotra's `sigma = (compl_aff / compl)^3` from
+//!   an affine-scaling step) or from the quality-function oracle (the `sigma` minimising
+//!   a linear model of the KKT error along the combination of the affine and the
+//!   centring direction, found by golden section); the globalisation falls back to the
+//!   monotone mode when the KKT error does not fall by `adaptive_mu_kkterror_red_fact`
+//!   over `adaptive_mu_kkterror_red_iters` iterations.
+
 use super::*;
+
+/// IPOPT's `adaptive_mu_kkterror_red_iters`: the KKT errors remembered by the
+/// globalisation of the adaptive mode.
+pub(super) const ADAPT_NUM_REFS: usize = 4;
+/// IPOPT's `adaptive_mu_kkterror_red_fact`: the reduction of the KKT error against every
+/// remembered one that keeps the adaptive mode.
+const ADAPT_RED_FACT: f64 = 0.9999;
+/// IPOPT's `adaptive_mu_monotone_init_factor`: on the switch to the monotone mode, `mu`
+/// starts at this times the average complementarity.
+const ADAPT_MONO_INIT_FACTOR: f64 = 0.8;
+/// IPOPT's `sigma_max`: the largest centring parameter an oracle may return.
+const SIGMA_MAX: f64 = 100.0;
 
 impl Ipm {
     pub(super) fn mu_floor(&self, set: &Settings) -> f64 {

@@ -1,4 +1,33 @@
+//! The Newton direction. Eliminating the bound multipliers and the slack step from the
+//! Newton system of the perturbed KKT conditions gives the reduced system
+//!
+//! ```text
+//!     [ W + Sigma_x + delta_w I    J'                    ] [dx]   [ r_x ]
+//!     [ J                         -(D_s + delta_c I)     ] [dy] = [ r_g ]
+//! ```
+//!
+//! with `Sigma_x = Z_l/(X - X_l) + Z_u/(X_u - X)`, `D_s = 1/(Sigma_s + delta_w)` on
+//! inequality rows and `0` on equality rows, `r_g = -c + r_s D_s` on inequality rows and
+//! `ds = D_s (r_s + dy)`; the bound-multiplier steps follow from the complementarity rows,
+//! `dz_l = (mu - z_l (x - x_l) - z_l dx) / (x - x_l)` and alike. The barrier objective
+//! includes IPOPT's damping `kappa_d mu (x - x_l)` for variables bounded on one side
+//! only. A solve is refined iteratively and fails (the caller then refactorises with a
+//! larger `delta_w`) when its normwise backward error stays above IPOPT's
+//! `residual_ratio_max`.
+
 use super::*;
+
+/// IPOPT's `kappa_d`: the damping of the barrier term of a variable bounded on one side.
+pub(super) const KAPPA_D: f64 = 1e-5;
+/// Normwise backward error at which the iterative refinement of a Newton solve stops
+/// (IPOPT stops at a residual ratio of 1e-10, `residual_ratio_max`).
+const REFINEMENT_TOL: f64 = 1e-10;
+/// Normwise backward error above which a refined Newton solve counts as failed and the
+/// matrix is refactorised with a larger `delta_w` (IPOPT's `residual_ratio_max`).
+const PRETEND_SINGULAR_REL: f64 = 1e-10;
+/// Backward error above which the Newton solve of a direction is given up at once (IPOPT's
+/// `residual_ratio_singular`).
+const RESIDUAL_RATIO_SINGULAR: f64 = 1e-5;
 
 impl Ipm {
     /// Writes the KKT values: Hessian (if `use_hess`), `Sigma` (if `use_sigma`),
@@ -111,7 +140,10 @@ impl Ipm {
         );
         self.stats.time_factorization += t.elapsed().as_secs_f64();
         self.last_rel = rel;
-        if !rel.is_finite() || rel > 1e-5 || self.sol.iter().any(|v| !v.is_finite()) {
+        if !rel.is_finite()
+            || rel > RESIDUAL_RATIO_SINGULAR
+            || self.sol.iter().any(|v| !v.is_finite())
+        {
             return false;
         }
         self.recover_full(soc);

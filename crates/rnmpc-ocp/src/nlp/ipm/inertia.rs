@@ -1,4 +1,36 @@
+//! The inertia correction (IPOPT's `PDPerturbationHandler`). The reduced KKT matrix must
+//! have the inertia `(n_free, m_active, 0)`; otherwise the Hessian block is perturbed by
+//! `delta_w I`: the first trial is `delta_w = first_hessian_perturbation` (or
+//! `max(min_hessian_perturbation, perturb_dec_fact delta_w_last)` after an earlier
+//! correction), then `delta_w` grows by `perturb_inc_fact_first` (first time) or
+//! `perturb_inc_fact` until the inertia is right or it exceeds
+//! `max_hessian_perturbation` (the step fails). A singular matrix (a zero pivot) adds
+//! `delta_c = jacobian_regularization_value mu^jacobian_regularization_exponent` to the
+//! constraint block. After `degen_iters_max` matrices singular at `delta_w = 0`, the
+//! Hessian (or the Jacobian) counts as structurally degenerate and the corrections start
+//! from a perturbed matrix, IPOPT's verdicts kept across solves of the same structure.
+
 use super::*;
+
+/// IPOPT's `first_hessian_perturbation`.
+const DW_INIT: f64 = 1e-4;
+/// IPOPT's `min_hessian_perturbation`.
+const DW_MIN: f64 = 1e-20;
+/// IPOPT's `max_hessian_perturbation`.
+const DW_MAX: f64 = 1e40;
+/// IPOPT's `perturb_inc_fact_first`.
+const KAPPA_W_PLUS_BAR: f64 = 100.0;
+/// IPOPT's `perturb_inc_fact`.
+const KAPPA_W_PLUS: f64 = 8.0;
+/// IPOPT's `perturb_dec_fact`.
+const KAPPA_W_MINUS: f64 = 1.0 / 3.0;
+/// IPOPT's `jacobian_regularization_value`.
+const DC_BAR: f64 = 1e-8;
+/// IPOPT's `jacobian_regularization_exponent`.
+const KAPPA_C: f64 = 0.25;
+/// IPOPT's `degen_iters_max`: matrices that must be singular at `delta_w = 0` before
+/// the Hessian counts as structurally degenerate.
+const DEGEN_ITERS_MAX: usize = 3;
 
 /// IPOPT's verdict on the structural degeneracy of the Hessian block (see
 /// [`Ipm::factorize_with_correction`]).

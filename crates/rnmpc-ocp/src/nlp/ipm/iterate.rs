@@ -1,4 +1,23 @@
+//! The iterate and its evaluation: the problem's functions and derivatives at `x` (on the
+//! free variables and active rows), the starting point (the bounds push of IPOPT's
+//! `bound_push` / `bound_frac`, least-squares equality multipliers capped by
+//! `constr_mult_init_max`), and the optimality errors of the perturbed KKT conditions:
+//!
+//! ```text
+//!     E_mu = max( ||grad L||_inf / s_d,  ||c(x), d(x) - s||_inf,  ||X Z e - mu e||_inf / s_c )
+//! ```
+//!
+//! with IPOPT's scalings `s_d = max(s_max, (||y||_1 + ||z||_1) / (m + n)) / s_max` and
+//! `s_c = max(s_max, ||z||_1 / n) / s_max` (Waechter and Biegler 2006, eq. 5).
+
 use super::*;
+
+/// IPOPT's `s_max` (Waechter and Biegler 2006, eq. 5): multipliers above this average
+/// size scale the dual infeasibility and the complementarity down.
+const S_MAX: f64 = 100.0;
+/// IPOPT's `mu_max_fact`: the adaptive barrier parameter is at most this times the
+/// average complementarity of the starting point.
+const MU_MAX_FACT: f64 = 1e3;
 
 impl Ipm {
     /// Writes the current (or trial) free variables into `x_full`.

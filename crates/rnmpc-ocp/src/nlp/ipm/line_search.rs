@@ -1,4 +1,42 @@
+//! The step length: the fraction-to-the-boundary rule with `tau = max(tau_min, 1 - mu)`
+//! for the primal and the dual step, and the filter line search of Waechter and Biegler
+//! (2006, section 2.3) on `(theta, phi) = (||c(x), d(x) - s||_1, barrier objective)`: a
+//! trial point is accepted when the filter accepts it and it either satisfies the Armijo
+//! condition on `phi` (an f-type step: the switching condition
+//! `alpha (-grad phi' d)^s_phi > delta theta^s_theta` holds and `theta <= theta_min`) or
+//! reduces `theta` or `phi` by the margins `gamma_theta`, `gamma_phi`. When the first
+//! trial does not reduce `theta`, up to `max_soc` second-order corrections are tried
+//! (each tested with the original step length, as in IPOPT's
+//! `TrySecondOrderCorrection`); below `alpha_min` (eq. 23) the caller runs the
+//! restoration phase. After a step the bound multipliers are projected to
+//! `[mu/(kappa_sigma s), kappa_sigma mu/s]`.
+
 use super::*;
+
+/// IPOPT's `gamma_theta`: the sufficient-decrease margin of the constraint violation.
+const GAMMA_THETA: f64 = 1e-5;
+/// IPOPT's `gamma_phi`: the sufficient-decrease margin of the barrier objective.
+const GAMMA_PHI: f64 = 1e-8;
+/// IPOPT's `s_phi`: the exponent of the barrier objective's slope in the switching
+/// condition.
+const S_PHI: f64 = 2.3;
+/// IPOPT's `s_theta`: the exponent of the constraint violation in the switching condition.
+const S_THETA: f64 = 1.1;
+/// IPOPT's `delta`: the factor of the switching condition.
+const DELTA_SW: f64 = 1.0;
+/// IPOPT's `eta_phi`: the Armijo factor.
+const ETA_PHI: f64 = 1e-8;
+/// IPOPT's `alpha_min_frac`: the safety factor of the smallest step length (eq. 23).
+const GAMMA_ALPHA: f64 = 0.05;
+/// IPOPT's `kappa_soc`: the reduction of the constraint violation each second-order
+/// correction must achieve for the next one to be tried.
+const KAPPA_SOC: f64 = 0.99;
+/// IPOPT's `obj_max_inc`: a trial point whose barrier objective grows by more than
+/// `10^obj_max_inc` (relative) is rejected.
+const OBJ_MAX_INC: f64 = 5.0;
+/// IPOPT's `tiny_step_tol` as a multiple of the machine epsilon: a step smaller than this
+/// (relative to the iterate) is taken in full without the filter.
+const TINY_STEP_EPS_MULTIPLE: f64 = 10.0;
 
 impl Ipm {
     /// Barrier objective `phi_mu` at the given free-variable point and slacks.
@@ -236,7 +274,8 @@ impl Ipm {
         for k in 0..self.ma {
             rel = rel.max(self.ds[k].abs() / (1.0 + self.s[k].abs()));
         }
-        let tiny = rel < 10.0 * f64::EPSILON && theta <= 1e-8_f64.max(set.constr_viol_tol * 1e-2);
+        let tiny = rel < TINY_STEP_EPS_MULTIPLE * f64::EPSILON
+            && theta <= 1e-8_f64.max(set.constr_viol_tol * 1e-2);
         let mut alpha = alpha_max;
         let mut trials = 0usize;
         let mut used_soc = false;
@@ -267,7 +306,12 @@ impl Ipm {
                     for k in 0..self.ma {
                         self.c_soc[k] = alpha * self.cres[k] + self.cres_t[k];
                     }
-                    let mut theta_old = theta;
+                    // IPOPT's `TrySecondOrderCorrection`: each correction must reduce the
+                    // constraint violation of the previous trial point by `kappa_soc`
+                    // (the first: the rejected trial point's), and a corrected point is
+                    // judged with the original step length `alpha` (switching and
+                    // Armijo conditions), not its own.
+                    let mut theta_old = th_t;
                     for _ in 0..set.max_soc {
                         for k in 0..self.ma {
                             self.rg[k] = -self.c_soc[k];
@@ -280,7 +324,7 @@ impl Ipm {
                         let Some((th_s, phi_s)) = self.eval_trial(prob) else {
                             break;
                         };
-                        let (ok, ft) = self.acceptable(a_soc, theta, phi, gpd, th_s, phi_s);
+                        let (ok, ft) = self.acceptable(alpha, theta, phi, gpd, th_s, phi_s);
                         if ok {
                             accepted = true;
                             ftype_step = ft;

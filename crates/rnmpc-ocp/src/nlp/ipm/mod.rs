@@ -1,4 +1,4 @@
-//! The primal-dual interior-point iteration (Waechter and Biegler 2006).
+//! The primal-dual interior-point iteration (Waechter and Biegler 2006), in IPOPT's parts.
 //!
 //! Inequalities get slacks, `g(x) - s = 0` with `d_l <= s <= d_u`; equalities stay
 //! `c(x) = g(x) - g_l = 0`; fixed variables are removed. For barrier parameter `mu` the
@@ -10,30 +10,29 @@
 //!     (x - x_l) z_l = mu,  (x_u - x) z_u = mu,  (s - d_l) v_l = mu,  (d_u - s) v_u = mu.
 //! ```
 //!
-//! Eliminating the bound multipliers and the slack step gives the reduced system
+//! One iteration ([`Ipm::run`], in this file) reads, part by part:
 //!
-//! ```text
-//!     [ W + Sigma_x + delta_w I    J'                    ] [dx]   [ r_x ]
-//!     [ J                         -(D_s + delta_c I)     ] [dy] = [ r_g ]
-//! ```
+//! 1. [`iterate`]: the iterate `(x, s, y, z_l, z_u, v_l, v_u)`, the problem's functions
+//!    and derivatives evaluated at it, its initialisation, and the optimality errors
+//!    (scaled dual infeasibility, primal infeasibility, complementarity) that stop the
+//!    iteration;
+//! 2. [`barrier`]: the barrier parameter's update, monotone (Fiacco-McCormick) or
+//!    adaptive with the probing (Mehrotra) or the quality-function oracle (IPOPT's
+//!    `MuUpdate` / `MuOracle`);
+//! 3. [`direction`]: the Newton direction from the reduced KKT system and the recovery of
+//!    the slack and bound-multiplier steps;
+//! 4. [`inertia`]: the inertia correction of that system (IPOPT's perturbation handler:
+//!    `delta_w`, `delta_c`, and the verdicts on structural degeneracy);
+//! 5. [`line_search`]: the fraction-to-the-boundary rule, the filter line search on
+//!    `(theta, phi)` with the second-order correction, and the step's acceptance;
+//! 6. [`restoration`]: what the restoration phase ([`super::resto`]) needs of this
+//!    iterate: the test of a restored point against the outer filter, and the return to
+//!    the outer problem.
 //!
-//! with `Sigma_x = Z_l/(X - X_l) + Z_u/(X_u - X)`, `D_s = 1/(Sigma_s + delta_w)` on
-//! inequality rows and `0` on equality rows, `r_g = -c + r_s D_s` on inequality rows and
-//! `ds = D_s (r_s + dy)`. Its inertia must be `(n_free, m_active, 0)`, otherwise
-//! `delta_w` grows by IPOPT's rules (first 1e-4, then x100 / x8, decrease /3 on the next
-//! iteration, bounds 1e-20 and 1e40) and a zero pivot triggers `delta_c = 1e-8 mu^0.25`.
-//!
-//! The step lengths obey the fraction-to-the-boundary rule with `tau = max(tau_min,
-//! 1 - mu)`; the primal step is found by the filter line search on
-//! `(theta, phi) = (||c(x), d(x) - s||_1, barrier objective)` with the switching
-//! condition (`s_phi = 2.3`, `s_theta = 1.1`, `delta = 1`), Armijo condition
-//! (`eta_phi = 1e-8`), sufficient-decrease margins (`gamma_theta = 1e-5`,
-//! `gamma_phi = 1e-8`), up to `max_soc` second-order corrections (`kappa_soc = 0.99`) and
-//! the `alpha_min` of equation (23) (`gamma_alpha = 0.05`). After a step the bound
-//! multipliers are projected to `[mu/(kappa_sigma s), kappa_sigma mu/s]`. The barrier
-//! objective includes IPOPT's damping `kappa_d mu (x - x_l)` (`kappa_d = 1e-5`) for
-//! variables bounded on one side only. When the line search fails, the caller runs the
-//! restoration phase ([`super::resto`]).
+//! The workspace [`Ipm`] holds the classification of variables and rows (free and fixed
+//! variables, active rows, equality rows, pivot pairs), the KKT matrix and every vector
+//! of the iteration, allocated once per problem structure: a warm solve allocates
+//! nothing.
 
 use std::time::Instant;
 
@@ -50,41 +49,9 @@ mod iterate;
 mod line_search;
 mod restoration;
 
+use barrier::ADAPT_NUM_REFS;
+use direction::KAPPA_D;
 use inertia::Degeneracy;
-
-const KAPPA_D: f64 = 1e-5;
-const S_MAX: f64 = 100.0;
-const GAMMA_THETA: f64 = 1e-5;
-const GAMMA_PHI: f64 = 1e-8;
-const S_PHI: f64 = 2.3;
-const S_THETA: f64 = 1.1;
-const DELTA_SW: f64 = 1.0;
-const ETA_PHI: f64 = 1e-8;
-const GAMMA_ALPHA: f64 = 0.05;
-const KAPPA_SOC: f64 = 0.99;
-const DW_INIT: f64 = 1e-4;
-const DW_MIN: f64 = 1e-20;
-const DW_MAX: f64 = 1e40;
-const KAPPA_W_PLUS_BAR: f64 = 100.0;
-const KAPPA_W_PLUS: f64 = 8.0;
-const KAPPA_W_MINUS: f64 = 1.0 / 3.0;
-const DC_BAR: f64 = 1e-8;
-/// IPOPT's `degen_iters_max`: matrices that must be singular at `delta_w = 0` before
-/// the Hessian counts as structurally degenerate.
-const DEGEN_ITERS_MAX: usize = 3;
-const KAPPA_C: f64 = 0.25;
-/// Normwise backward error at which the iterative refinement of a Newton solve stops
-/// (IPOPT stops at a residual ratio of 1e-10, `residual_ratio_max`).
-const REFINEMENT_TOL: f64 = 1e-10;
-/// Normwise backward error above which a refined Newton solve counts as failed and the
-/// matrix is refactorised with a larger `delta_w` (IPOPT's `residual_ratio_max`).
-const PRETEND_SINGULAR_REL: f64 = 1e-10;
-const OBJ_MAX_INC: f64 = 5.0;
-const ADAPT_NUM_REFS: usize = 4;
-const ADAPT_RED_FACT: f64 = 0.9999;
-const ADAPT_MONO_INIT_FACTOR: f64 = 0.8;
-const SIGMA_MAX: f64 = 100.0;
-const MU_MAX_FACT: f64 = 1e3;
 
 /// Sink of the iteration log and the observer, shared by the main and restoration runs.
 pub(crate) struct Output<'a> {

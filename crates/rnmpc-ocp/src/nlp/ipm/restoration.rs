@@ -1,3 +1,9 @@
+//! What the restoration phase ([`super::super::resto`]) needs of the outer iterate: the
+//! test of a restored point (IPOPT's `RestoFilterConvergenceCheck`: acceptable to the
+//! outer filter and reducing the original infeasibility by `required_infeasibility_reduction`),
+//! the move to it with least-squares equality multipliers, and the reset of the outer
+//! line search's memory afterwards.
+
 use super::*;
 
 impl Ipm {
