@@ -1,4 +1,4 @@
-//! Benchmarks of the robust NMPC on the robot (issue: robust NMPC and sensitivities):
+//! Benchmarks of the robust NMPC and its sensitivities on the robot:
 //! a cold solve, warm closed-loop solves along a lap of the real plant, the gradient and
 //! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused
 //! sensitivity workspace, and the final KKT factorisation alone), warm solves for

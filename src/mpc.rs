@@ -141,10 +141,10 @@ pub fn closed_loop_settings() -> Settings {
 /// solution's multipliers of inactive bounds are of the order of the previous barrier
 /// over the slack, and lifting them to `1e-6` (the primal push) restarts the barrier
 /// well above where the previous solve ended, costing a Newton iteration
-/// (`docs/performance.md`, fifth session). The factorisation pairs only the
-/// structurally zero diagonals ([`PivotPairs::ZeroDiagonal`]): near the previous
-/// solution it is as robust as [`PivotPairs::Unbounded`] (the closed-loop lap has no
-/// failure with either) and about 8 % cheaper per solve.
+/// (`docs/performance.md`, "Choices the measurements decide"). The factorisation pairs
+/// only the structurally zero diagonals ([`PivotPairs::ZeroDiagonal`]): near the
+/// previous solution it is as robust as [`PivotPairs::Unbounded`] (the closed-loop lap
+/// has no failure with either) and about 8 % cheaper per solve.
 pub fn warm_settings(cold: &Settings) -> Settings {
     Settings {
         warm_start_init_point: true,
@@ -157,10 +157,11 @@ pub fn warm_settings(cold: &Settings) -> Settings {
     }
 }
 
-/// The smallest bound multiplier of a warm start ([`warm_settings`]). Re-solving (with
-/// a throwaway harness) the 319 warm steps of a closed-loop lap of the robust NMPC, every value from `1e-10` to
-/// `1e-16` takes 1158 to 1162 iterations in all (median 3 per solve), `1e-9` 1233,
-/// `1e-8` 1357 and `1e-6` 1330 (median 4); `1e-12` is the middle of that plateau.
+/// The smallest bound multiplier of a warm start ([`warm_settings`]). Re-solving the 319
+/// warm steps of a closed-loop lap of the robust NMPC from their recorded states, every
+/// value from `1e-10` to `1e-16` takes 1158 to 1162 iterations in all (median 3 per
+/// solve), `1e-9` 1233, `1e-8` 1357 and `1e-6` 1330 (median 4); `1e-12` is the middle
+/// of that plateau.
 pub const WARM_MULT_BOUND_PUSH: f64 = 1e-12;
 
 /// Counts of solve outcomes.
