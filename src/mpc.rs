@@ -122,9 +122,10 @@ fn in_scenario(e: OcpError) -> MpcError {
 /// off the reference succeed, 73 without (`docs/ocp.md`, "Cold starts off the
 /// reference"; the 96th needs [`MpcController::evaluate_one_off`]'s continuation).
 /// Warm solves keep [`PivotPairs::ZeroDiagonal`] ([`warm_settings`]), whose factor is
-/// smaller. (`BoundMultInitMethod::MuBased` solves more cold starts, 38 of 40
-/// along the lap against 34, `docs/solver.md`, but made 16 of 328 solves of a
-/// warm-started closed-loop lap fail, against none: not the default.)
+/// smaller. (`BoundMultInitMethod::MuBased` solves no more cold starts along the lap,
+/// 39 of 40 with adaptive mu as the constant initialisation, `docs/solver.md`, and made
+/// 16 of 328 solves of a warm-started closed-loop lap fail, against none: not the
+/// default.)
 pub fn closed_loop_settings() -> Settings {
     Settings {
         tol: 1e-8,

@@ -15,15 +15,18 @@
 //!   with fixed variables, with equality and range constraint bounds.
 //! - [`ocp`]: a scalable discretised optimal-control problem ([`UnicycleTracking`]) with
 //!   hand-coded sparse derivatives and a banded KKT structure, for benchmarks.
+//! - [`robot`]: the robot's robust NMPC NLP along its figure-eight (the shipped
+//!   scenario's data), for the cold-start tests.
 //! - [`check`]: finite-difference and structure checks of any [`Nlp`].
 //!
-//! Nothing here depends on the solver.
+//! Nothing here depends on the solver. Built only with the crate's `test-support` feature.
 
 pub mod ad;
 pub mod check;
 pub mod hs;
 pub mod ocp;
 pub mod outcome;
+pub mod robot;
 
 pub use ad::{AdProblem, DenseAd, Scalar};
 pub use hs::HockSchittkowski;

@@ -1,13 +1,11 @@
-//! Measurement report (not a check): iterations, factorisations and time per iteration of
-//! the solver on the Hock-Schittkowski collection, the outcome problems and the scalable
-//! unicycle OCP, for each barrier strategy and adaptive oracle. Silent unless
-//! `SOLVER_REPORT` is set:
+//! Measurement report: iterations, factorisations and time per iteration of the solver on
+//! the Hock-Schittkowski collection, the outcome problems and the scalable unicycle OCP,
+//! for each barrier strategy and adaptive oracle:
 //!
 //! ```text
-//! SOLVER_REPORT=1 cargo test -p rnmpc-ocp --release --test solver_report -- --nocapture
+//! cargo run --release -p rnmpc-ocp --example solver_report            # totals
+//! cargo run --release -p rnmpc-ocp --example solver_report -- --verbose  # one line per problem
 //! ```
-//!
-//! `SOLVER_REPORT=verbose` adds one line per problem.
 
 use rnmpc_ocp::nlp::{AdaptiveMuOracle, MuStrategy, Settings, Solver};
 use rnmpc_ocp::test_problems::outcome::outcome_problems;
@@ -41,12 +39,8 @@ fn variants() -> [(&'static str, Settings); 3] {
     ]
 }
 
-#[test]
-fn report() {
-    let Ok(mode) = std::env::var("SOLVER_REPORT") else {
-        return;
-    };
-    let verbose = mode == "verbose";
+fn main() {
+    let verbose = std::env::args().any(|a| a == "--verbose");
     for (label, settings) in variants() {
         let (mut it, mut fac, mut ok, mut cnt, mut resto) = (0, 0, 0, 0, 0);
         let mut fails = Vec::new();
