@@ -20,24 +20,16 @@ use wmr_sim::Scenario;
 /// `theta`, its implicit-function derivatives are exact, and finite differences of
 /// re-solved problems are limited by the solve tolerance only.
 fn tight() -> Settings {
-    let env = |k: &str, d: f64| {
-        std::env::var(k)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(d)
-    };
     Settings {
-        tol: env("TOL", 1e-10),
-        mu_target: env("MUT", 0.0),
+        tol: 1e-10,
+        mu_target: 0.0,
         ..Settings::default()
     }
 }
 
+/// The central finite-difference step in `theta`.
 fn fd_step() -> f64 {
-    std::env::var("H")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1e-4)
+    1e-4
 }
 
 struct Case {
