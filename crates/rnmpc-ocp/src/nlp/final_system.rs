@@ -69,7 +69,8 @@
 
 use pulp::{Simd, WithSimd};
 
-use super::kkt::{FactorOutcome, KktMatrix};
+use super::kkt::KktMatrix;
+use super::linear_solver::FactorOutcome;
 
 /// Upper bound on the Ruiz sweeps (they stop once every row maximum is within
 /// `RUIZ_TOL` of 1; the previous call's scaling is the starting point).

@@ -24,6 +24,8 @@
 mod final_system;
 mod ipm;
 mod kkt;
+mod ldlt;
+mod linear_solver;
 pub mod problem;
 mod resto;
 mod settings;

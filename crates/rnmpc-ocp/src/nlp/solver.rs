@@ -108,6 +108,11 @@ pub struct Solver {
     g_l: Vec<f64>,
     g_u: Vec<f64>,
     outer: Ipm,
+    /// The outer workspace of the other pivot-pair mode, kept when the settings switch
+    /// modes (the closed loop's cold and warm solves), so that a switch back reuses its
+    /// symbolic analysis instead of rebuilding it; dropped when the classification of
+    /// variables and rows changes.
+    spare_outer: Option<(PivotPairs, Ipm)>,
     inner: Ipm,
     resto: RestoData,
     r_jac_rows: Vec<usize>,
@@ -269,6 +274,7 @@ impl Solver {
             g_l,
             g_u,
             outer,
+            spare_outer: None,
             inner,
             resto,
             r_jac_rows: rjr,
@@ -294,14 +300,29 @@ impl Solver {
     /// [`SolverError::InvalidSetting`] from [`Settings::validate`].
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SolverError> {
         settings.validate()?;
-        let rebuild = settings.pivot_pairs != self.settings.pivot_pairs;
+        let previous = self.settings.pivot_pairs;
+        let switch = settings.pivot_pairs != previous;
         self.resto_settings = resto_settings_from(&settings);
         self.settings = settings;
-        if rebuild {
+        if switch {
             // The degeneracy verdicts and the equilibration carry over, so that a
             // workspace's solves do not depend on how often the pairing was switched.
             let memory = self.memory();
-            self.rebuild()?;
+            let wanted = self.settings.pivot_pairs;
+            match self.spare_outer.take() {
+                // Only the outer workspace's factorisation depends on the pairing: the
+                // restoration workspace never pairs, and the final system pairs every
+                // unbounded variable whatever the mode.
+                Some((mode, ipm)) if mode == wanted => {
+                    let current = std::mem::replace(&mut self.outer, ipm);
+                    self.spare_outer = Some((previous, current));
+                }
+                _ => {
+                    let current = self.build_outer(wanted)?;
+                    let current = std::mem::replace(&mut self.outer, current);
+                    self.spare_outer = Some((previous, current));
+                }
+            }
             self.restore_memory(&memory)?;
         }
         Ok(())
@@ -322,9 +343,9 @@ impl Solver {
         &self.solution
     }
 
-    fn rebuild(&mut self) -> Result<(), SolverError> {
-        let s = &self.settings;
-        self.outer = Ipm::new(
+    /// A fresh outer workspace for the current structure and bounds with `pivot_pairs`.
+    fn build_outer(&self, pivot_pairs: PivotPairs) -> Result<Ipm, SolverError> {
+        Ipm::new(
             self.n,
             self.m,
             &self.jac_rows,
@@ -335,9 +356,16 @@ impl Solver {
             &self.x_u,
             &self.g_l,
             &self.g_u,
-            s.max_iter,
-            s.pivot_pairs,
-        )?;
+            self.settings.max_iter,
+            pivot_pairs,
+        )
+    }
+
+    fn rebuild(&mut self) -> Result<(), SolverError> {
+        // A new classification: the other mode's workspace no longer fits.
+        self.spare_outer = None;
+        self.outer = self.build_outer(self.settings.pivot_pairs)?;
+        let s = &self.settings;
         let (mut resto, rjr, rjc, rhr, rhc) = RestoData::new(
             self.n,
             self.m,

@@ -37,7 +37,8 @@
 use std::time::Instant;
 
 use super::final_system::FinalSystem;
-use super::kkt::{FactorOutcome, KktMatrix, NONE, inf_norm};
+use super::kkt::{KktMatrix, NONE, inf_norm};
+use super::linear_solver::FactorOutcome;
 use super::problem::{INFINITE_BOUND, Nlp};
 use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings};
 use super::types::{IterationInfo, IterationObserver, SolverError, Statistics, Status};

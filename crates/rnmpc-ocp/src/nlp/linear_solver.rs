@@ -1,0 +1,69 @@
+//! The linear-solver interface of the interior-point iteration: what a backend of the
+//! KKT system must offer. A symbolic analysis once per pattern (ordering, fill), a
+//! numeric factorisation per iteration that reports the inertia of the matrix (the
+//! inertia correction relies on it: `(n_free, m_active, 0)` is required), and solves
+//! with the last factorisation. [`KktMatrix`](super::kkt::KktMatrix) owns the pattern,
+//! the values and the iterative refinement and calls a backend through this trait; the
+//! sparse `L D L^T` with 2x2 pivots ([`Ldlt`](super::ldlt::Ldlt)) is the default one.
+
+use super::types::SolverError;
+
+/// Inertia of a factorised matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) struct Inertia {
+    /// Positive eigenvalues.
+    pub positive: usize,
+    /// Negative eigenvalues.
+    pub negative: usize,
+}
+
+/// Outcome of a numeric factorisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum FactorOutcome {
+    /// All pivots finite and non-zero.
+    Ok(Inertia),
+    /// A zero pivot was met (structurally or numerically singular in this ordering).
+    Singular,
+    /// A pivot was NaN or infinite.
+    NonFinite,
+}
+
+/// The pattern a backend analyses: the lower triangle of the symmetric KKT matrix in
+/// compressed sparse columns (rows sorted, every diagonal entry present), the number of
+/// primal rows (`n_primal`; the rows after them are constraint rows), and the pivot pairs.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct KktPattern<'a> {
+    /// Dimension.
+    pub dim: usize,
+    /// Primal rows (free variables); rows `n_primal..dim` are constraint rows.
+    pub n_primal: usize,
+    /// Column pointers of the lower triangle.
+    pub col_ptr: &'a [usize],
+    /// Row indices of the lower triangle.
+    pub row_idx: &'a [usize],
+    /// `(variable, row)` pairs to be pivoted together where needed (validated).
+    pub pivot_pairs: &'a [(usize, usize)],
+    /// The partner of each node in a pivot pair, or `usize::MAX`.
+    pub partner: &'a [usize],
+}
+
+/// A backend of the KKT system.
+pub(crate) trait LinearSolver: std::fmt::Debug + Send {
+    /// The symbolic analysis of `pattern`, once per structure.
+    ///
+    /// # Errors
+    /// [`SolverError::SymbolicFactorization`] when the pattern cannot be analysed.
+    fn analyse(pattern: &KktPattern<'_>) -> Result<Self, SolverError>
+    where
+        Self: Sized;
+
+    /// The numeric factorisation of `values` (the pattern's slots, all finite) and the
+    /// inertia of the matrix.
+    fn factor(&mut self, values: &[f64]) -> FactorOutcome;
+
+    /// `rhs <- K^-1 rhs` with the last successful factorisation.
+    fn solve_in_place(&mut self, rhs: &mut [f64]);
+
+    /// Stored entries of the factor.
+    fn factor_nnz(&self) -> usize;
+}
