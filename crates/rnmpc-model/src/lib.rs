@@ -33,7 +33,8 @@ pub mod tracking;
 pub mod unicycle;
 
 pub use model::{
-    ContinuousDynamics, Dims, Dynamics, InequalityConstraints, StageCost, TerminalCost,
+    ContinuousDynamics, Dims, DimsKernel, Dynamics, FixedDims, InequalityConstraints, RuntimeDims,
+    StageCost, StageDims, TerminalCost,
 };
 pub use rk4::{Rk4, rk4_step};
 pub use scalar::Scalar;

@@ -26,6 +26,63 @@ pub struct Dims {
     pub nd: usize,
 }
 
+/// The model's dimensions `(nx, nu, nd)` as dense kernels read them: at run time
+/// ([`RuntimeDims`]) or as constants ([`FixedDims`]). The same kernel code serves both.
+pub trait StageDims: Copy {
+    /// Number of states.
+    fn nx(self) -> usize;
+    /// Number of inputs.
+    fn nu(self) -> usize;
+    /// Number of disturbance components.
+    fn nd(self) -> usize;
+}
+
+/// Dimensions known at run time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RuntimeDims(pub usize, pub usize, pub usize);
+
+impl StageDims for RuntimeDims {
+    #[inline(always)]
+    fn nx(self) -> usize {
+        self.0
+    }
+    #[inline(always)]
+    fn nu(self) -> usize {
+        self.1
+    }
+    #[inline(always)]
+    fn nd(self) -> usize {
+        self.2
+    }
+}
+
+/// Dimensions known at compile time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FixedDims<const NX: usize, const NU: usize, const ND: usize>;
+
+impl<const NX: usize, const NU: usize, const ND: usize> StageDims for FixedDims<NX, NU, ND> {
+    #[inline(always)]
+    fn nx(self) -> usize {
+        NX
+    }
+    #[inline(always)]
+    fn nu(self) -> usize {
+        NU
+    }
+    #[inline(always)]
+    fn nd(self) -> usize {
+        ND
+    }
+}
+
+/// A computation generic over how the dimensions are known ([`Dynamics::with_dims`]).
+pub trait DimsKernel {
+    /// What it returns.
+    type Output;
+    /// Runs with `dims`.
+    fn run<D: StageDims>(self, dims: D) -> Self::Output;
+}
+
 impl Dims {
     /// `nx + nu + nd`: the length of the stacked argument `(x, u, d)`.
     pub fn total(&self) -> usize {
@@ -37,6 +94,16 @@ impl Dims {
 pub trait Dynamics {
     /// The model's dimensions.
     fn dims(&self) -> Dims;
+
+    /// Runs `kernel` with the model's dimensions as its kernels should read them: the
+    /// default passes them as run-time values ([`RuntimeDims`]); a model whose dimensions
+    /// are fixed passes them as constants ([`FixedDims`]), for which the compiler unrolls
+    /// the small dense loops of the transcription's closed-form derivatives (about half
+    /// the instructions for the unicycle).
+    fn with_dims<K: DimsKernel>(&self, kernel: K) -> K::Output {
+        let d = self.dims();
+        kernel.run(RuntimeDims(d.nx, d.nu, d.nd))
+    }
 
     /// Writes `f(x, u, d)` into `x_next`; slices have lengths `nx, nu, nd, nx`.
     fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]);

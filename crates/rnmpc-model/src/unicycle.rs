@@ -33,7 +33,7 @@
 //! Jacobians' first and second derivatives in one pass.
 
 use crate::jet::{Arithmetic, CrossJet, Jet};
-use crate::{ContinuousDynamics, Dims, Dynamics, Scalar, rk4_step};
+use crate::{ContinuousDynamics, Dims, DimsKernel, Dynamics, FixedDims, Scalar, rk4_step};
 
 /// Unicycle kinematics `xdot = (v cos psi, v sin psi, omega)` (no disturbance input).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -77,6 +77,10 @@ impl Dynamics for DisturbedUnicycle {
             nu: 2,
             nd: 3,
         }
+    }
+
+    fn with_dims<K: DimsKernel>(&self, kernel: K) -> K::Output {
+        kernel.run(FixedDims::<3, 2, 3>)
     }
 
     fn next_state<S: Scalar>(&self, x: &[S], u: &[S], d: &[S], x_next: &mut [S]) {

@@ -586,69 +586,14 @@ fn add_sym(hess: &mut [f64], nz: usize, a: usize, c: usize, v: f64) {
     }
 }
 
-/// The model's dimensions `(nx, nu, nd)` as the dense kernels below read them: at run
-/// time ([`RuntimeDims`]), or as constants ([`FixedDims`]) for which the compiler unrolls
-/// the small loops and drops most bounds checks. The same code serves both; the robot's
-/// `(3, 2, 3)` takes the constant path (about half the instructions), any other model the
-/// run-time one.
-pub(super) trait Dims: Copy {
-    fn nx(self) -> usize;
-    fn nu(self) -> usize;
-    fn nd(self) -> usize;
-}
-
-/// Dimensions known at run time.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct RuntimeDims(pub(super) usize, pub(super) usize, pub(super) usize);
-
-impl Dims for RuntimeDims {
-    #[inline(always)]
-    fn nx(self) -> usize {
-        self.0
-    }
-    #[inline(always)]
-    fn nu(self) -> usize {
-        self.1
-    }
-    #[inline(always)]
-    fn nd(self) -> usize {
-        self.2
-    }
-}
-
-/// Dimensions known at compile time.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct FixedDims<const NX: usize, const NU: usize, const ND: usize>;
-
-impl<const NX: usize, const NU: usize, const ND: usize> Dims for FixedDims<NX, NU, ND> {
-    #[inline(always)]
-    fn nx(self) -> usize {
-        NX
-    }
-    #[inline(always)]
-    fn nu(self) -> usize {
-        NU
-    }
-    #[inline(always)]
-    fn nd(self) -> usize {
-        ND
-    }
-}
-
-/// Calls `$body` with `$d` bound to the stage dimensions, constant for `(3, 2, 3)`.
-macro_rules! with_dims {
-    ($layout:expr, $d:ident => $body:expr) => {{
-        let l = $layout;
-        if (l.nx, l.nu, l.nd) == (3, 2, 3) {
-            let $d = FixedDims::<3, 2, 3>;
-            $body
-        } else {
-            let $d = RuntimeDims(l.nx, l.nu, l.nd);
-            $body
-        }
-    }};
-}
-pub(super) use with_dims;
+// The stage dimensions of the kernels below come from the model
+// (`Dynamics::with_dims`): constants for a model that fixes them (the unicycle's
+// `FixedDims<3, 2, 3>`, for which the compiler unrolls the small loops and drops most
+// bounds checks), run-time values otherwise; the same code serves both.
+pub(super) use rnmpc_model::DimsKernel;
+pub(super) use rnmpc_model::StageDims as Dims;
+#[cfg(test)]
+use rnmpc_model::{FixedDims, RuntimeDims};
 
 /// Which derivatives of the stage to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -681,14 +626,48 @@ where
         jac: &mut [f64],
         work: &mut Work,
     ) {
-        let nz = z.len();
-        with_dims!(&self.layout, d => {
-            self.obstacle_derivatives(d, k, z, p, Order::First, &[], jac, work);
-            if k < self.layout.horizon {
-                let nh = self.layout.nh;
-                self.model_derivatives(d, k, z, p, Order::First, &[], &mut jac[nh * nz..], work);
+        struct Kernel<'a, F, L, T, H> {
+            core: &'a Core<F, L, T, H>,
+            k: usize,
+            z: &'a [f64],
+            p: &'a [f64],
+            jac: &'a mut [f64],
+            work: &'a mut Work,
+        }
+        impl<F, L, T, H> DimsKernel for Kernel<'_, F, L, T, H>
+        where
+            F: Dynamics,
+            L: StageCost,
+            T: TerminalCost,
+            H: InequalityConstraints,
+        {
+            type Output = ();
+            fn run<D: Dims>(self, d: D) {
+                let Self {
+                    core,
+                    k,
+                    z,
+                    p,
+                    jac,
+                    work,
+                } = self;
+                let nz = z.len();
+                core.obstacle_derivatives(d, k, z, p, Order::First, &[], jac, work);
+                if k < core.layout.horizon {
+                    let nh = core.layout.nh;
+                    let rows = &mut jac[nh * nz..];
+                    core.model_derivatives(d, k, z, p, Order::First, &[], rows, work);
+                }
             }
-        })
+        }
+        self.model.dynamics.with_dims(Kernel {
+            core: self,
+            k,
+            z,
+            p,
+            jac,
+            work,
+        });
     }
 
     /// Adds the Hessian of `w' rows` (obstacle, dynamics and covariance rows of stage
@@ -703,15 +682,53 @@ where
         hess: &mut [f64],
         work: &mut Work,
     ) {
-        let nh = self.layout.nh;
-        with_dims!(&self.layout, d => {
-            if weights[..nh].iter().any(|w| *w != 0.0) {
-                self.obstacle_derivatives(d, k, z, p, Order::Second, &weights[..nh], hess, work);
+        struct Kernel<'a, F, L, T, H> {
+            core: &'a Core<F, L, T, H>,
+            k: usize,
+            z: &'a [f64],
+            p: &'a [f64],
+            weights: &'a [f64],
+            hess: &'a mut [f64],
+            work: &'a mut Work,
+        }
+        impl<F, L, T, H> DimsKernel for Kernel<'_, F, L, T, H>
+        where
+            F: Dynamics,
+            L: StageCost,
+            T: TerminalCost,
+            H: InequalityConstraints,
+        {
+            type Output = ();
+            fn run<D: Dims>(self, d: D) {
+                let Self {
+                    core,
+                    k,
+                    z,
+                    p,
+                    weights,
+                    hess,
+                    work,
+                } = self;
+                let nh = core.layout.nh;
+                if weights[..nh].iter().any(|w| *w != 0.0) {
+                    let w = &weights[..nh];
+                    core.obstacle_derivatives(d, k, z, p, Order::Second, w, hess, work);
+                }
+                if k < core.layout.horizon {
+                    let w = &weights[nh..];
+                    core.model_derivatives(d, k, z, p, Order::Second, w, hess, work);
+                }
             }
-            if k < self.layout.horizon {
-                self.model_derivatives(d, k, z, p, Order::Second, &weights[nh..], hess, work);
-            }
-        })
+        }
+        self.model.dynamics.with_dims(Kernel {
+            core: self,
+            k,
+            z,
+            p,
+            weights,
+            hess,
+            work,
+        });
     }
 
     /// The obstacle rows: their `(x, u)` Jacobian columns written into `out` (rows

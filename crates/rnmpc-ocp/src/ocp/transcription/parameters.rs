@@ -52,9 +52,7 @@ use rnmpc_model::jet::CrossJet;
 use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCost};
 use smallvec::SmallVec;
 
-use super::closed_form::{
-    Dims, FixedDims, RuntimeDims, closed_loop, dot, matmul, mult, split_model_outputs, with_dims,
-};
+use super::closed_form::{Dims, DimsKernel, closed_loop, dot, matmul, mult, split_model_outputs};
 use super::{Buf, Core, RobustOcp, guarded_sqrt, param_offsets};
 use crate::ocp::config::Margin;
 
@@ -811,7 +809,39 @@ where
         }
         out.mixed.clear();
         out.constraints.clear();
-        with_dims!(l, d => c.add_parameter_derivatives(d, x, lambda, second_order, out));
+        struct Kernel<'a, F, L, T, H> {
+            core: &'a Core<F, L, T, H>,
+            x: &'a [f64],
+            lambda: &'a [f64],
+            second_order: bool,
+            out: ThetaDerivativesMut<'a>,
+        }
+        impl<F, L, T, H> DimsKernel for Kernel<'_, F, L, T, H>
+        where
+            F: Dynamics,
+            L: StageCost,
+            T: TerminalCost,
+            H: InequalityConstraints,
+        {
+            type Output = ();
+            fn run<D: Dims>(self, d: D) {
+                let Self {
+                    core,
+                    x,
+                    lambda,
+                    second_order,
+                    out,
+                } = self;
+                core.add_parameter_derivatives(d, x, lambda, second_order, out);
+            }
+        }
+        c.model.dynamics.with_dims(Kernel {
+            core: c,
+            x,
+            lambda,
+            second_order,
+            out,
+        });
     }
 }
 
@@ -820,6 +850,7 @@ mod tests {
     use super::super::closed_form::tests::{NoJets, robot_obstacles, robot_ocp, robot_ocp_with};
     use super::*;
     use rnmpc_model::unicycle::DisturbedUnicycle;
+    use rnmpc_model::{FixedDims, RuntimeDims};
 
     /// `(gradient, Hessian, L_x,theta, g_theta)`.
     type Derivatives = (
