@@ -87,8 +87,9 @@ struct Report {
 fn report(case: &Case, scenario: &Scenario) -> Report {
     let mut c = MpcController::new(scenario, Scheme::Robust, &tight()).unwrap();
     // Reach the case as a closed loop would: a cold solve some steps back, then
-    // warm-started solves along the reference (cold starts near the obstacles can fail,
-    // docs/ocp.md; start further back when one does).
+    // warm-started solves along the reference with the closed loop's retries (cold
+    // starts near the obstacles can fail, docs/ocp.md; start further back when one
+    // does).
     c.set_theta(&case.theta).unwrap();
     let reference = scenario.figure_eight();
     let primed = [10, 20, 30, 40].into_iter().any(|back| {
@@ -98,10 +99,13 @@ fn report(case: &Case, scenario: &Scenario) -> Report {
             } else {
                 Start::Warm
             };
-            c.evaluate_v(&reference.state(k), k, start, None)
-                .unwrap()
-                .status
-                .is_success()
+            let state = reference.state(k);
+            let e = match start {
+                Start::Cold => c.evaluate_v(&state, k, start, None),
+                // A failed warm solve is retried as the closed loop retries it.
+                _ => c.evaluate_v_with_retries(&state, k, None),
+            };
+            e.unwrap().status.is_success()
         })
     });
     assert!(

@@ -782,7 +782,8 @@ where
     /// the rows in `theta` at `(x, lambda)`, in closed form (module docs), summed over the
     /// stages into `out`: the gradient always, with `second_order` also `L_theta,theta`,
     /// the triplets of `L_x,theta` and of `g_theta` (exact zeros left out). With buffers
-    /// of the right sizes (and the robot's dimensions) nothing is allocated.
+    /// of the right sizes (and a model with fixed dimensions, `Dynamics::with_dims`)
+    /// nothing is allocated.
     ///
     /// `out.gradient` must have length `p` (the number of `theta` entries) and, with
     /// `second_order`, `out.hessian` `p * p`; other lengths leave `out` untouched.
