@@ -7,11 +7,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
-use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
-use rnmpc_model::unicycle::DisturbedUnicycle;
 use rnmpc_ocp::nlp::{Settings, Solver};
-use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpModel, RobustOcp, Scheme};
+use rnmpc_ocp::ocp::Scheme;
+use rnmpc_ocp::test_problems::robot::{RobotOcp, robot_ocp, set_window};
 use rnmpc_sens::{KktSource, SensitivityOptions, SensitivityResult, SensitivityWorkspace, compute};
 
 struct Counting;
@@ -35,86 +33,10 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-type RobotOcp =
-    RobustOcp<DisturbedUnicycle, QuadraticTracking, QuadraticTerminal, EllipticObstacles>;
-
-const HORIZON: usize = 15;
-const TS: f64 = 0.2;
-
-/// The figure-eight at time `t`: `[px, py, psi]`, `[v, omega]`.
-fn reference(t: f64) -> ([f64; 3], [f64; 2]) {
-    let w = 2.0 * std::f64::consts::PI / 64.0;
-    let (dpx, dpy) = (4.0 * w * (w * t).cos(), 3.0 * w * (2.0 * w * t).cos());
-    let (ddpx, ddpy) = (
-        -4.0 * w * w * (w * t).sin(),
-        -6.0 * w * w * (2.0 * w * t).sin(),
-    );
-    let mut psi = dpy.atan2(dpx);
-    if psi > std::f64::consts::FRAC_PI_2 {
-        psi -= 2.0 * std::f64::consts::PI;
-    }
-    let v2 = dpx * dpx + dpy * dpy;
-    let x = [
-        -1.0 + 4.0 * (w * t).sin(),
-        2.0 + 1.5 * (2.0 * w * t).sin(),
-        psi,
-    ];
-    (x, [v2.sqrt(), (dpx * ddpy - dpy * ddpx) / v2])
-}
-
+/// The robot's robust OCP at the reference window starting at `k0`.
 fn robot(k0: usize) -> RobotOcp {
-    let obstacle = |center, radii| EllipticObstacle { center, radii };
-    let model = OcpModel {
-        dynamics: DisturbedUnicycle::new(TS),
-        stage_cost: QuadraticTracking {
-            state_weights: vec![10.0, 10.0, 1.0],
-            input_weights: vec![1.0, 1.0],
-        },
-        terminal_cost: QuadraticTerminal {
-            weights: vec![10.0, 10.0, 1.0],
-        },
-        constraints: EllipticObstacles {
-            obstacles: vec![
-                obstacle([3.26, 2.0], [0.25, 0.6]),
-                obstacle([-5.24, 2.1], [0.22, 0.5]),
-                obstacle([1.83, 3.6], [0.5, 0.25]),
-            ],
-        },
-    };
-    let config = OcpConfig {
-        horizon: HORIZON,
-        scheme: Scheme::Robust,
-        margin: Margin::Paper,
-        sqrt_eps: 1e-8,
-        discount: 0.99,
-        slack_weights: vec![100.0; 3],
-        terminal_slack_weights: vec![100.0; 3],
-        input_lower: vec![0.0, -1.0],
-        input_upper: vec![1.0, 1.0],
-        feedback: FeedbackGain::Lqr {
-            state_weights: vec![10.0, 10.0, 1.0],
-            input_weights: vec![1.0, 1.0],
-            terminal_weights: vec![10.0, 10.0, 1.0],
-        },
-    };
-    let mut ocp = RobustOcp::new(model, config).unwrap();
-    let tl = ocp.layout().theta;
-    let mut theta = vec![0.0; tl.len()];
-    theta[tl.lambda()..tl.lambda() + 6].copy_from_slice(&[0.04, 0.0, 0.0, 0.16, 0.0, 0.16]);
-    for k in 1..=HORIZON {
-        theta[tl.sigma(k)] = 2.65;
-    }
-    ocp.set_theta(&theta).unwrap();
-    let (mut x_ref, mut u_ref) = (Vec::new(), Vec::new());
-    for j in 0..=HORIZON {
-        let (x, u) = reference((k0 + j) as f64 * TS);
-        x_ref.extend_from_slice(&x);
-        if j < HORIZON {
-            u_ref.extend_from_slice(&u);
-        }
-    }
-    let state = x_ref[..3].to_vec();
-    ocp.set_problem(&state, &x_ref, &u_ref).unwrap();
+    let mut ocp = robot_ocp(Scheme::Robust);
+    set_window(&mut ocp, k0);
     ocp
 }
 
