@@ -10,6 +10,10 @@
 //!   centring direction, found by golden section); the globalisation falls back to the
 //!   monotone mode when the KKT error does not fall by `adaptive_mu_kkterror_red_fact`
 //!   over `adaptive_mu_kkterror_red_iters` iterations.
+//!
+//! The two are [`MuUpdate`]s and the two oracles [`MuOracle`]s, as in IPOPT; the
+//! iteration calls [`update_mu`], which picks them from the settings. Another update or
+//! oracle plugs in there.
 
 use super::*;
 
@@ -24,6 +28,92 @@ const ADAPT_RED_FACT: f64 = 0.9999;
 const ADAPT_MONO_INIT_FACTOR: f64 = 0.8;
 /// IPOPT's `sigma_max`: the largest centring parameter an oracle may return.
 const SIGMA_MAX: f64 = 100.0;
+
+/// The optimality errors of the current iterate that an update reads: the unscaled dual
+/// and primal infeasibilities and the scalings `s_d`, `s_c` of the optimality error.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Errors {
+    /// `||grad L||_inf`.
+    pub dual: f64,
+    /// `||c(x), d(x) - s||_inf`.
+    pub primal: f64,
+    /// The dual infeasibility's scaling.
+    pub s_d: f64,
+    /// The complementarity's scaling.
+    pub s_c: f64,
+}
+
+/// IPOPT's `MuUpdate`: sets the barrier parameter before the direction is computed.
+pub(super) trait MuUpdate {
+    /// Updates `ipm.mu` (and the fraction-to-the-boundary `tau`); false when the step
+    /// computation of an oracle failed (the caller then runs the restoration phase).
+    fn update(&self, ipm: &mut Ipm, set: &Settings, errors: Errors) -> bool;
+}
+
+/// IPOPT's `MuOracle`: the centring parameter `sigma` of the adaptive update's free mode,
+/// `mu = sigma avg(compl)`.
+pub(super) trait MuOracle {
+    /// `sigma` at average complementarity `avg` (`floor`: the smallest `mu`); `None`
+    /// when its linear solves fail.
+    fn sigma(&self, ipm: &mut Ipm, set: &Settings, avg: f64, floor: f64) -> Option<f64>;
+}
+
+/// The monotone (Fiacco-McCormick) update.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Monotone;
+
+/// The adaptive update with oracle `O`, globalised by the KKT error.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Adaptive<O>(pub O);
+
+/// Mehrotra's probing oracle.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Probing;
+
+/// The quality-function oracle.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct QualityFunction;
+
+impl MuUpdate for Monotone {
+    fn update(&self, ipm: &mut Ipm, set: &Settings, e: Errors) -> bool {
+        ipm.monotone_update(set, e.dual, e.primal, e.s_d, e.s_c);
+        true
+    }
+}
+
+impl<O: MuOracle> MuUpdate for Adaptive<O> {
+    fn update(&self, ipm: &mut Ipm, set: &Settings, e: Errors) -> bool {
+        ipm.adaptive_update(&self.0, set, e.dual, e.primal, e.s_d, e.s_c)
+    }
+}
+
+impl MuOracle for Probing {
+    fn sigma(&self, ipm: &mut Ipm, set: &Settings, avg: f64, _floor: f64) -> Option<f64> {
+        ipm.probing_sigma(set, avg)
+    }
+}
+
+impl MuOracle for QualityFunction {
+    fn sigma(&self, ipm: &mut Ipm, set: &Settings, avg: f64, floor: f64) -> Option<f64> {
+        ipm.quality_function_sigma(set, avg, floor)
+    }
+}
+
+/// The update the settings ask for (the restoration phase's iterations are always
+/// monotone, as IPOPT's), applied to `ipm`.
+pub(super) fn update_mu(ipm: &mut Ipm, set: &Settings, errors: Errors) -> bool {
+    match (set.mu_strategy, ipm.is_resto, set.adaptive_mu_oracle) {
+        (MuStrategy::Monotone, _, _) | (MuStrategy::Adaptive, true, _) => {
+            Monotone.update(ipm, set, errors)
+        }
+        (MuStrategy::Adaptive, false, AdaptiveMuOracle::Probing) => {
+            Adaptive(Probing).update(ipm, set, errors)
+        }
+        (MuStrategy::Adaptive, false, AdaptiveMuOracle::QualityFunction) => {
+            Adaptive(QualityFunction).update(ipm, set, errors)
+        }
+    }
+}
 
 impl Ipm {
     pub(super) fn mu_floor(&self, set: &Settings) -> f64 {
@@ -71,8 +161,9 @@ impl Ipm {
     }
 
     /// IPOPT's adaptive update: KKT-error globalisation, Mehrotra probing in free mode.
-    pub(super) fn adaptive_update(
+    pub(super) fn adaptive_update<O: MuOracle>(
         &mut self,
+        oracle: &O,
         set: &Settings,
         dual: f64,
         primal: f64,
@@ -114,16 +205,8 @@ impl Ipm {
         } else {
             1e-11f64.min(0.5 * set.tol.min(set.compl_inf_tol))
         };
-        let sigma = match set.adaptive_mu_oracle {
-            AdaptiveMuOracle::Probing => match self.probing_sigma(set, avg) {
-                Some(v) => v,
-                None => return false,
-            },
-            AdaptiveMuOracle::QualityFunction => match self.quality_function_sigma(set, avg, floor)
-            {
-                Some(v) => v,
-                None => return false,
-            },
+        let Some(sigma) = oracle.sigma(self, set, avg, floor) else {
+            return false;
         };
         let mu = (sigma * avg).max(floor).min(self.mu_max);
         self.filter.clear();

@@ -652,15 +652,14 @@ impl Ipm {
             if !self.factorize_with_correction() {
                 return RunEnd::NeedRestoration;
             }
-            match set.mu_strategy {
-                MuStrategy::Monotone => self.monotone_update(set, dual, primal, s_d, s_c),
-                MuStrategy::Adaptive => {
-                    if self.is_resto {
-                        self.monotone_update(set, dual, primal, s_d, s_c);
-                    } else if !self.adaptive_update(set, dual, primal, s_d, s_c) {
-                        return RunEnd::NeedRestoration;
-                    }
-                }
+            let errors = barrier::Errors {
+                dual,
+                primal,
+                s_d,
+                s_c,
+            };
+            if !barrier::update_mu(self, set, errors) {
+                return RunEnd::NeedRestoration;
             }
             if !self.compute_direction(self.mu, set, false) {
                 return RunEnd::NeedRestoration;
