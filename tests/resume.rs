@@ -547,19 +547,11 @@ fn a_damaged_checkpoint_file_is_an_error_not_a_panic() {
     assert!(e.to_string().contains("--theta"), "{e}");
 }
 
-#[test]
-fn the_cli_continues_learning_csv_theta_files_and_laps() {
-    // `learn` straight through, then `learn --resume` from the straight run's
-    // checkpoint of update 1 in a folder that holds what an interrupted run leaves (the
-    // checkpoint, learning.csv with rows up to update 2): the files are the straight
-    // run's.
-    let (s, _) = small();
-    let d = dir("cli");
-    let scenario = d.join("scenario.ron");
-    std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
-    let options = |out: PathBuf, resume: Option<PathBuf>| LearnOptions {
+/// `learn`'s options for the small run (70 transitions) of the scenario file `scenario`.
+fn small_cli(scenario: &Path, out: PathBuf, resume: Option<PathBuf>) -> LearnOptions {
+    LearnOptions {
         method: None,
-        scenario: Some(scenario.clone()),
+        scenario: Some(scenario.to_path_buf()),
         transitions: Some(70),
         hessian: None,
         seed: None,
@@ -571,7 +563,20 @@ fn the_cli_continues_learning_csv_theta_files_and_laps() {
         resume,
         out,
         progress: false,
-    };
+    }
+}
+
+#[test]
+fn the_cli_continues_learning_csv_theta_files_and_laps() {
+    // `learn` straight through, then `learn --resume` from the straight run's
+    // checkpoint of update 1 in a folder that holds what an interrupted run leaves (the
+    // checkpoint, learning.csv with rows up to update 2): the files are the straight
+    // run's.
+    let (s, _) = small();
+    let d = dir("cli");
+    let scenario = d.join("scenario.ron");
+    std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
+    let options = |out: PathBuf, resume: Option<PathBuf>| small_cli(&scenario, out, resume);
     let (a, b) = (d.join("straight"), d.join("resumed"));
     let straight = learn(&options(a.clone(), None)).unwrap();
     std::fs::create_dir_all(&b).unwrap();
@@ -610,21 +615,7 @@ fn a_resume_that_stops_early_leaves_every_newer_checkpoint_resumable() {
     let d = dir("early-stop");
     let scenario = d.join("scenario.ron");
     std::fs::write(&scenario, ron::to_string(&s).unwrap()).unwrap();
-    let options = |out: PathBuf, resume: Option<PathBuf>| LearnOptions {
-        method: None,
-        scenario: Some(scenario.clone()),
-        transitions: Some(70),
-        hessian: None,
-        seed: None,
-        step_size: None,
-        max_step_norm: None,
-        symmetric_m: false,
-        theta: None,
-        first_update: 0,
-        resume,
-        out,
-        progress: false,
-    };
+    let options = |out: PathBuf, resume: Option<PathBuf>| small_cli(&scenario, out, resume);
     let (a, b) = (d.join("straight"), d.join("stopped"));
     learn(&options(a.clone(), None)).unwrap();
     let straight_csv = std::fs::read_to_string(a.join("learning.csv")).unwrap();
