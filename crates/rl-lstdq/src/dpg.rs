@@ -846,29 +846,25 @@ impl<A: PolicyApproximator> DpgLearner<A> {
         if p == 0 || sigma.is_nan() || sigma <= 0.0 || n.is_nan() || n <= 0.0 {
             return Ok((0.0, 0));
         }
-        let a_inv = crate::dense::pseudo_inverse(a_hat, d, 1e-12)?;
+        let a_inv = crate::dense::pseudo_inverse(crate::dense::view(a_hat, d, d), 1e-12)?;
         // G = (1/n) D^-1 (sum z z') D^-1; C = sigma^2 / n A^-1 G A^-T.
-        let g: Vec<f64> = (0..d * d)
-            .map(|k| st.zz[k] / (n * scale[k / d] * scale[k % d]))
-            .collect();
-        let ag = crate::dense::matmul(&a_inv, &g, d, d, d);
-        let a_inv_t = crate::dense::transpose(&a_inv, d, d);
-        let c = crate::dense::matmul(&ag, &a_inv_t, d, d, d);
+        let g = faer::Mat::from_fn(d, d, |i, j| st.zz[i * d + j] / (n * scale[i] * scale[j]));
+        let c = &a_inv * &g * a_inv.transpose();
         let f = sigma * sigma / n;
-        let c_w: Vec<f64> = (0..p * p).map(|k| f * c[(k / p) * d + k % p]).collect();
+        let c_w: Vec<f64> = (0..p * p).map(|k| f * c[(k / p, k % p)]).collect();
         // w in the same coordinates: the equilibrated solution's first p entries.
         let w_hat: Vec<f64> = (0..p)
             .map(|i| {
                 (0..d)
-                    .map(|j| a_inv[i * d + j] * st.b[j] / (n * scale[j]))
+                    .map(|j| a_inv[(i, j)] * st.b[j] / (n * scale[j]))
                     .sum::<f64>()
             })
             .collect();
-        let c_inv = crate::dense::pseudo_inverse(&c_w, p, 1e-10)?;
+        let c_inv = crate::dense::pseudo_inverse(crate::dense::view(&c_w, p, p), 1e-10)?;
         let mut t2 = 0.0;
         for i in 0..p {
             for j in 0..p {
-                t2 += w_hat[i] * c_inv[i * p + j] * w_hat[j];
+                t2 += w_hat[i] * c_inv[(i, j)] * w_hat[j];
             }
         }
         let sv = crate::dense::sym_eigenvalues(&c_w, p)?;

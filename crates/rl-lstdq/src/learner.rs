@@ -780,27 +780,25 @@ impl<A: QApproximator> Learner<A> {
         // The exactly solved block: A_ee^+ (empty when there is none).
         let (ne, nr) = (exact.len(), rest.len());
         let a_ref: &[f64] = &a;
-        let block = |rows: &[usize], cols: &[usize]| -> Vec<f64> {
-            rows.iter()
-                .flat_map(|&i| cols.iter().map(move |&j| a_ref[i * p + j]))
-                .collect()
+        let block = |rows: &[usize], cols: &[usize]| {
+            faer::Mat::from_fn(rows.len(), cols.len(), |i, j| a_ref[rows[i] * p + cols[j]])
         };
-        let a_ee_inv = crate::dense::pseudo_inverse(&block(exact, exact), ne, 1e-12)?;
+        let a_ee_inv = crate::dense::pseudo_inverse(block(exact, exact).as_ref(), 1e-12)?;
         let a_re = block(&rest, exact);
         let a_er = block(exact, &rest);
-        let b_e: Vec<f64> = exact.iter().map(|&i| b[i]).collect();
+        let b_e = faer::Col::from_fn(ne, |k| b[exact[k]]);
         // The Schur complement and its right-hand side.
         let (s_rr, s_b) = if ne == 0 {
             (a.clone(), b.clone())
         } else {
-            let x = crate::dense::matmul(&a_ee_inv, &a_er, ne, ne, nr);
-            let y = crate::dense::matmul(&a_ee_inv, &b_e, ne, ne, 1);
-            let mut s_rr = block(&rest, &rest);
-            let corr = crate::dense::matmul(&a_re, &x, nr, ne, nr);
-            s_rr.iter_mut().zip(&corr).for_each(|(s, c)| *s -= c);
-            let corr_b = crate::dense::matmul(&a_re, &y, nr, ne, 1);
-            let s_b: Vec<f64> = rest.iter().zip(&corr_b).map(|(&i, c)| b[i] - c).collect();
-            (s_rr, s_b)
+            let s_rr = block(&rest, &rest) - &a_re * (&a_ee_inv * &a_er);
+            let corr_b = &a_re * (&a_ee_inv * &b_e);
+            let s_b: Vec<f64> = rest
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| b[i] - corr_b[k])
+                .collect();
+            (crate::dense::row_major(s_rr.as_ref()), s_b)
         };
         let reduced = newton_step(
             &s_rr,
@@ -830,13 +828,8 @@ impl<A: QApproximator> Learner<A> {
         )?;
         if ne > 0 {
             // d_e = -A_ee^+ (b_e + A_er d_r), with the d_r actually taken.
-            let d_r: Vec<f64> = rest.iter().map(|&i| projection.step_after[i]).collect();
-            let rhs: Vec<f64> = crate::dense::matmul(&a_er, &d_r, ne, nr, 1)
-                .iter()
-                .zip(&b_e)
-                .map(|(x, y)| x + y)
-                .collect();
-            let d_e = crate::dense::matmul(&a_ee_inv, &rhs, ne, ne, 1);
+            let d_r = faer::Col::from_fn(nr, |k| projection.step_after[rest[k]]);
+            let d_e = &a_ee_inv * (&a_er * &d_r + &b_e);
             for (k, &i) in exact.iter().enumerate() {
                 projection.step_after[i] = -d_e[k];
             }

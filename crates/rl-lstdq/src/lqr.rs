@@ -34,10 +34,13 @@
 //! `W`: for the `2n` successors of one `(x, u)`, `sum delta = gamma sum (2 xbar'Pw +
 //! w'Pw - tr(PW)) = 0` at `theta*`, so `theta*` is an exact root of the batch equations.
 
+use faer::Side;
+use faer::linalg::solvers::Solve;
+
 use crate::approximator::{
     EvaluationFailure, HessianKind, QApproximator, QEvaluation, ValueEvaluation, check_parameters,
 };
-use crate::dense::{cholesky, cholesky_solve, matmul, transpose};
+use crate::dense::{row_major, view};
 use crate::error::{LstdqError, ParameterError, check_finite, check_len};
 
 /// A discounted LQR problem (matrices row-major).
@@ -147,9 +150,9 @@ impl LqrProblem {
         check_len("x", x, self.n)?;
         check_len("u", u, self.m)?;
         check_len("w", w, self.n)?;
-        let ax = matmul(&self.a, x, self.n, self.n, 1);
-        let bu = matmul(&self.b, u, self.n, self.m, 1);
-        Ok((0..self.n).map(|i| ax[i] + bu[i] + w[i]).collect())
+        let (n, m) = (self.n, self.m);
+        let next = view(&self.a, n, n) * view(x, n, 1) + view(&self.b, n, m) * view(u, m, 1);
+        Ok((0..n).map(|i| next[(i, 0)] + w[i]).collect())
     }
 
     /// The `2n` noise vectors `+- sqrt(n) L_k` (columns of the Cholesky factor of `W`).
@@ -158,14 +161,17 @@ impl LqrProblem {
     /// `W` not positive definite.
     pub fn noise_sigma_points(&self) -> Result<Vec<Vec<f64>>, LstdqError> {
         let n = self.n;
-        let l = cholesky(&self.noise_cov, n).ok_or_else(|| LstdqError::InvalidSetting {
-            field: "noise covariance",
-            reason: "not positive definite".into(),
+        let llt = view(&self.noise_cov, n, n).llt(Side::Lower).map_err(|_| {
+            LstdqError::InvalidSetting {
+                field: "noise covariance",
+                reason: "not positive definite".into(),
+            }
         })?;
+        let l = llt.L();
         let r = (n as f64).sqrt();
         let mut out = Vec::with_capacity(2 * n);
         for k in 0..n {
-            let col: Vec<f64> = (0..n).map(|i| r * l[i * n + k]).collect();
+            let col: Vec<f64> = (0..n).map(|i| r * l[(i, k)]).collect();
             out.push(col.iter().map(|v| -v).collect());
             out.push(col);
         }
@@ -179,32 +185,28 @@ impl LqrProblem {
     /// `R + gamma B'PB` not positive definite, or no convergence in 100000 iterations.
     pub fn solve(&self) -> Result<LqrSolution, LstdqError> {
         let (n, m, g) = (self.n, self.m, self.discount);
-        let at = transpose(&self.a, n, n);
-        let bt = transpose(&self.b, n, m);
-        let mut p = self.q_cost.clone();
-        let not_pd = || LstdqError::LinearAlgebra("R + gamma B'PB is not positive definite".into());
+        let (a, b) = (view(&self.a, n, n), view(&self.b, n, m));
+        let (q_cost, r_cost) = (view(&self.q_cost, n, n), view(&self.r_cost, m, m));
+        let mut p = q_cost.to_owned();
+        let not_pd =
+            |_| LstdqError::LinearAlgebra("R + gamma B'PB is not positive definite".into());
         for _ in 0..100_000 {
-            let pa = matmul(&p, &self.a, n, n, n);
-            let pb = matmul(&p, &self.b, n, n, m);
-            let apa = matmul(&at, &pa, n, n, n);
-            let bpa = matmul(&bt, &pa, m, n, n);
-            let bpb = matmul(&bt, &pb, m, n, m);
-            let s: Vec<f64> = (0..m * m).map(|k| self.r_cost[k] + g * bpb[k]).collect();
-            let l = cholesky(&s, m).ok_or_else(not_pd)?;
-            let mut x = bpa.clone();
-            cholesky_solve(&l, m, &mut x, n);
-            let corr = matmul(&transpose(&bpa, m, n), &x, n, m, n);
-            let next: Vec<f64> = (0..n * n)
-                .map(|k| self.q_cost[k] + g * apa[k] - g * g * corr[k])
-                .collect();
-            let scale = next.iter().fold(1.0f64, |a, v| a.max(v.abs()));
-            let change = next
-                .iter()
-                .zip(&p)
-                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            let pa = &p * a;
+            let bpa = b.transpose() * &pa;
+            let s = r_cost + g * (b.transpose() * (&p * b));
+            let x = s.llt(Side::Lower).map_err(not_pd)?.solve(&bpa);
+            let next = q_cost + g * (a.transpose() * &pa) - (g * g) * (bpa.transpose() * x);
+            let mut scale = 1.0f64;
+            let mut change = 0.0f64;
+            for j in 0..n {
+                for i in 0..n {
+                    scale = scale.max(next[(i, j)].abs());
+                    change = change.max((next[(i, j)] - p[(i, j)]).abs());
+                }
+            }
             p = next;
             if change <= 1e-15 * scale {
-                return self.solution_from(p);
+                return self.solution_from(row_major(p.as_ref()));
             }
         }
         Err(LstdqError::LinearAlgebra(
@@ -215,35 +217,34 @@ impl LqrProblem {
     fn solution_from(&self, p: Vec<f64>) -> Result<LqrSolution, LstdqError> {
         let (n, m, g) = (self.n, self.m, self.discount);
         let nn = n + m;
-        let at = transpose(&self.a, n, n);
-        let bt = transpose(&self.b, n, m);
-        let pa = matmul(&p, &self.a, n, n, n);
-        let pb = matmul(&p, &self.b, n, n, m);
-        let apa = matmul(&at, &pa, n, n, n);
-        let apb = matmul(&at, &pb, n, n, m);
-        let bpb = matmul(&bt, &pb, m, n, m);
+        let (a, b, pm) = (view(&self.a, n, n), view(&self.b, n, m), view(&p, n, n));
+        let (pa, pb) = (pm * a, pm * b);
+        let apa = a.transpose() * &pa;
+        let apb = a.transpose() * &pb;
+        let bpb = b.transpose() * &pb;
         let mut h = vec![0.0; nn * nn];
         for i in 0..n {
             for j in 0..n {
-                h[i * nn + j] = self.q_cost[i * n + j] + g * apa[i * n + j];
+                h[i * nn + j] = self.q_cost[i * n + j] + g * apa[(i, j)];
             }
             for j in 0..m {
-                h[i * nn + n + j] = g * apb[i * m + j];
-                h[(n + j) * nn + i] = g * apb[i * m + j];
+                h[i * nn + n + j] = g * apb[(i, j)];
+                h[(n + j) * nn + i] = g * apb[(i, j)];
             }
         }
         for i in 0..m {
             for j in 0..m {
-                h[(n + i) * nn + n + j] = self.r_cost[i * m + j] + g * bpb[i * m + j];
+                h[(n + i) * nn + n + j] = self.r_cost[i * m + j] + g * bpb[(i, j)];
             }
         }
-        let huu: Vec<f64> = (0..m * m)
-            .map(|k| h[(n + k / m) * nn + n + k % m])
-            .collect();
-        let l = cholesky(&huu, m)
-            .ok_or_else(|| LstdqError::LinearAlgebra("H_uu not positive definite".into()))?;
-        let mut gain: Vec<f64> = (0..m * n).map(|k| h[(n + k / n) * nn + k % n]).collect();
-        cholesky_solve(&l, m, &mut gain, n);
+        // K = H_uu^-1 H_ux.
+        let hm = view(&h, nn, nn);
+        let gain = hm
+            .submatrix(n, n, m, m)
+            .llt(Side::Lower)
+            .map_err(|_| LstdqError::LinearAlgebra("H_uu not positive definite".into()))?
+            .solve(hm.submatrix(n, 0, m, n));
+        let gain = row_major(gain.as_ref());
         let trace_pw: f64 = (0..n)
             .map(|i| {
                 (0..n)
@@ -419,15 +420,14 @@ impl QApproximator for QuadraticQ {
         let (n, m) = (self.n, self.m);
         let nn = n + m;
         let h = self.h();
-        let huu: Vec<f64> = (0..m * m)
-            .map(|k| h[(n + k / m) * nn + n + k % m])
-            .collect();
-        let l = cholesky(&huu, m)
-            .ok_or_else(|| EvaluationFailure::new("H_uu is not positive definite"))?;
-        let mut u: Vec<f64> = (0..m)
-            .map(|i| -(0..n).map(|j| h[(n + i) * nn + j] * state[j]).sum::<f64>())
-            .collect();
-        cholesky_solve(&l, m, &mut u, 1);
+        // u* = -H_uu^-1 H_ux x.
+        let hm = view(&h, nn, nn);
+        let k_x = hm
+            .submatrix(n, n, m, m)
+            .llt(Side::Lower)
+            .map_err(|_| EvaluationFailure::new("H_uu is not positive definite"))?
+            .solve(hm.submatrix(n, 0, m, n) * view(state, n, 1));
+        let u: Vec<f64> = (0..m).map(|i| -k_x[(i, 0)]).collect();
         let q = self.evaluate_q(state, &u, HessianKind::Exact)?;
         Ok(ValueEvaluation {
             value: q.value,

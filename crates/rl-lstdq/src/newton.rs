@@ -138,8 +138,7 @@ pub fn newton_step(
             conditioning,
         });
     }
-    let m = crate::dense::to_mat(a, p, p);
-    let svd = m
+    let svd = crate::dense::view(a, p, p)
         .svd()
         .map_err(|e| LstdqError::LinearAlgebra(format!("SVD of A: {e:?}")))?;
     let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
