@@ -10,13 +10,13 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use rl_rnmpc::Scenario;
 use rl_rnmpc::closed_loop::run_scheme;
 use rl_rnmpc::learn::{LearningConfig, run_learning};
 use rl_rnmpc::mpc::{MpcController, Start, build_ocp, closed_loop_settings};
 use rnmpc_ocp::nlp::Solver;
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::{SensitivityOptions, SensitivityResult, SensitivityWorkspace, compute};
-use wmr_sim::Scenario;
 
 fn scenario(horizon: usize) -> Scenario {
     let mut s = Scenario::paper().expect("shipped scenario");
@@ -80,41 +80,41 @@ fn sensitivities(c: &mut Criterion) {
     // After a solve the first sensitivity call factorises the final KKT system and later
     // calls reuse it: refactorise in every iteration, as each closed-loop step pays it.
     // The gradient and the exact Hessian, as the learner asks for them of Q (the Schur
-    // complement of the final KKT system, no dz*/dtheta).
+    // complement of the final KKT system, no dz*/dtheta), into a reused workspace and
+    // result as the closed loop keeps them.
+    let mut workspace = SensitivityWorkspace::new();
+    let mut result = SensitivityResult::default();
     c.bench_function("robust N=15 gradient + exact Hessian", |b| {
         b.iter(|| {
-            solver.factor_final_kkt().unwrap();
-            black_box(compute(&mut solver, &mut ocp, SensitivityOptions::HESSIAN).unwrap())
+            workspace.final_system().factor(&mut solver).unwrap();
+            workspace
+                .compute_into(
+                    &mut solver,
+                    &mut ocp,
+                    SensitivityOptions::HESSIAN,
+                    &mut result,
+                )
+                .unwrap();
+            black_box(result.exact_hessian[0])
         })
     });
     // Everything, dz*/dtheta included (the Hessian then assembled from its columns).
     c.bench_function("robust N=15 gradient + exact Hessian + dz/dtheta", |b| {
         b.iter(|| {
-            solver.factor_final_kkt().unwrap();
-            black_box(compute(&mut solver, &mut ocp, SensitivityOptions::default()).unwrap())
+            workspace.final_system().factor(&mut solver).unwrap();
+            workspace
+                .compute_into(
+                    &mut solver,
+                    &mut ocp,
+                    SensitivityOptions::default(),
+                    &mut result,
+                )
+                .unwrap();
+            black_box(result.exact_hessian[0])
         })
     });
-    let mut workspace = SensitivityWorkspace::new();
-    let mut result = SensitivityResult::default();
-    c.bench_function(
-        "robust N=15 gradient + exact Hessian, reused workspace",
-        |b| {
-            b.iter(|| {
-                solver.factor_final_kkt().unwrap();
-                workspace
-                    .compute_into(
-                        &mut solver,
-                        &mut ocp,
-                        SensitivityOptions::HESSIAN,
-                        &mut result,
-                    )
-                    .unwrap();
-                black_box(result.exact_hessian[0])
-            })
-        },
-    );
     c.bench_function("robust N=15 final KKT factorisation", |b| {
-        b.iter(|| solver.factor_final_kkt().unwrap())
+        b.iter(|| workspace.final_system().factor(&mut solver).unwrap())
     });
 }
 

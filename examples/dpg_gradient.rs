@@ -13,8 +13,8 @@
 //! cargo run --release --example dpg_gradient -- --seeds 101,102,103,104
 //! ```
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::policy_gradient::{DpgConfig, run_dpg};
-use wmr_sim::Scenario;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scenario_path = String::from("scenarios/wmr_paper.ron");
@@ -70,7 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         config.transitions = transitions;
         config.settings.batch_size = transitions;
         // No tie: the gradient in every canonical entry.
-        config.ties = wmr_sim::scenario::ParameterTies::default();
+        config.ties = rl_rnmpc::scenario::ParameterTies::default();
         let mut gradient = Vec::new();
         run_dpg(
             &scenario,

@@ -14,13 +14,14 @@
 
 use std::path::Path;
 
+use crate::Scenario;
+use crate::scenario::{ThetaSpec, hessian_name};
+use rl_lstdq::HessianKind;
 use rl_lstdq::batch::BatchSums;
 use rl_lstdq::{LearnerState, ValueCache, ValueEvaluation};
 use rnmpc_ocp::nlp::{HessianDegeneracy, Solution, SolverMemory, Statistics, Status, WarmStart};
 use serde::{Deserialize, Serialize};
-use wmr_sim::Scenario;
 use wmr_sim::laps::LapSummary;
-use wmr_sim::scenario::{HessianChoice, ThetaSpec};
 
 use crate::AppError;
 use crate::learn::LearningConfig;
@@ -82,7 +83,8 @@ pub struct CheckpointConfig {
     /// The step size `alpha`.
     pub step_size: f64,
     /// The Hessian of `Q`.
-    pub hessian: HessianChoice,
+    #[serde(with = "crate::scenario::hessian_spelling")]
+    pub hessian: HessianKind,
     /// The seed (plant stream 0, exploration stream 1).
     pub seed: u64,
     /// The trust region.
@@ -332,7 +334,7 @@ impl WorkspaceCheckpoint {
                 restoration_jacobian_singular_matrices: m
                     .solver
                     .restoration_jacobian_singular_matrices,
-                equilibration: m.solver.equilibration.clone(),
+                equilibration: m.equilibration.clone(),
             },
         }
     }
@@ -376,8 +378,8 @@ impl WorkspaceCheckpoint {
                 restoration_jacobian_singular_matrices: self
                     .solver
                     .restoration_jacobian_singular_matrices,
-                equilibration: self.solver.equilibration.clone(),
             },
+            equilibration: self.solver.equilibration.clone(),
         }
     }
 }
@@ -487,12 +489,12 @@ pub fn scenario_hash(scenario: &Scenario) -> u64 {
     s.learning.transitions = 0;
     s.learning.step_size = 0.0;
     s.learning.paper_step_size = 0.0;
-    s.learning.hessian = HessianChoice::Exact;
+    s.learning.hessian = HessianKind::Exact;
     s.learning.max_step_norm = None;
     // The evaluation and the other learner's settings do not act on an LSTDQ run.
-    s.evaluation = wmr_sim::scenario::EvaluationSpec::default();
-    s.learning.method = wmr_sim::scenario::LearningMethod::Lstdq;
-    s.learning.dpg = wmr_sim::scenario::DpgSpec::default();
+    s.evaluation = crate::scenario::EvaluationSpec::default();
+    s.learning.method = crate::scenario::LearningMethod::Lstdq;
+    s.learning.dpg = crate::scenario::DpgSpec::default();
     let text = ron::to_string(&s).unwrap_or_default();
     fnv1a(text.as_bytes())
 }
@@ -558,8 +560,8 @@ impl LearningCheckpoint {
         if c.hessian != mine.hessian {
             return differs(
                 "hessian",
-                format!("{:?}", c.hessian),
-                format!("{:?}", mine.hessian),
+                hessian_name(c.hessian).to_string(),
+                hessian_name(mine.hessian).to_string(),
             );
         }
         if c.max_step_norm.map(f64::to_bits) != mine.max_step_norm.map(f64::to_bits) {

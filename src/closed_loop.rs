@@ -7,9 +7,9 @@
 //! plant receives the previous plan's next input (the shifted plan), or the reference
 //! input clipped to the bounds when there is no plan. Every attempt's status is counted.
 
+use crate::Scenario;
 use rnmpc_ocp::nlp::Settings;
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 use wmr_sim::closed_loop::{ClosedLoopRun, run};
 
 use crate::mpc::{MpcController, MpcError, Start, StatusCounts};
@@ -183,7 +183,7 @@ pub fn run_scheme_observed(
     let mut iterations = Vec::with_capacity(wmr_sim::closed_loop::initial_capacity(steps));
     let mut plan = FallbackPlan::default();
     let mut error: Option<MpcError> = None;
-    let out = run(scenario, steps, |k, s| {
+    let out = run(&scenario.track(), steps, |k, s| {
         if error.is_some() {
             return reference.input(k);
         }

@@ -67,7 +67,7 @@ pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
     }
     if let Some(path) = &options.theta {
         let theta = crate::solve::read_theta(path, scenario.horizon)?;
-        scenario.theta = wmr_sim::scenario::ThetaSpec::from_canonical(scenario.horizon, &theta)?;
+        scenario.theta = crate::scenario::ThetaSpec::from_canonical(scenario.horizon, &theta)?;
     }
     let steps = options.steps.unwrap_or(scenario.reference.lap_steps);
     check_steps("--steps", steps)?;

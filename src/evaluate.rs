@@ -25,11 +25,11 @@
 
 use std::fmt::Write as _;
 
+use crate::Scenario;
+use crate::scenario::ThetaSpec;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
-use wmr_sim::scenario::ThetaSpec;
 
 use crate::AppError;
 use crate::closed_loop::run_scheme;
@@ -544,7 +544,7 @@ pub fn seeds_and_laps(
             reason: format!("must be at least 2 (an interval needs two pairs), got {count}"),
         });
     }
-    let most = wmr_sim::scenario::MAX_EVALUATION_SEEDS;
+    let most = crate::scenario::MAX_EVALUATION_SEEDS;
     if count > most {
         return Err(AppError::Argument {
             argument: "--eval-seeds".into(),

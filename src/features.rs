@@ -13,10 +13,10 @@
 //! (the obstacles sit at fixed phases) and its dependence on the tracking error, to
 //! second order.
 
+use crate::Scenario;
+use crate::scenario::ParameterTies;
 use rl_lstdq::StateFeatures;
-use wmr_sim::Scenario;
 use wmr_sim::reference::FigureEight;
-use wmr_sim::scenario::ParameterTies;
 
 /// The harmonics of the phase in [`RobotFeatures`] by default.
 pub const DEFAULT_HARMONICS: usize = 8;

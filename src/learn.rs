@@ -25,6 +25,8 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::Scenario;
+use crate::scenario::{LearningMethod, ThetaSpec, ValueBaseline};
 use rl_lstdq::{
     EvaluationFailure, HessianKind, Learner, LearnerSettings, ParameterError, ProjectionOutcome,
     PsdBlock, QApproximator, QEvaluation, StateFeatures, StepConstraints, TiedParameters,
@@ -33,10 +35,8 @@ use rl_lstdq::{
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_ocp::ocp::ThetaLayout;
 use rnmpc_sens::SensitivityOptions;
-use wmr_sim::Scenario;
 use wmr_sim::closed_loop::StepRecord;
 use wmr_sim::laps::{LapRecorder, LapSummary};
-use wmr_sim::scenario::{HessianChoice, LearningMethod, ThetaSpec, ValueBaseline};
 
 use crate::AppError;
 use crate::checkpoint::{
@@ -215,7 +215,7 @@ pub struct LearnOptions {
     /// Transitions (default: the scenario's).
     pub transitions: Option<usize>,
     /// Hessian override.
-    pub hessian: Option<HessianChoice>,
+    pub hessian: Option<HessianKind>,
     /// Seed override (plant stream 0, exploration stream 1).
     pub seed: Option<u64>,
     /// Step size override.
@@ -285,7 +285,7 @@ fn norm(v: &[f64]) -> f64 {
 #[derive(Debug, Clone)]
 pub struct LearningConfig {
     /// The Hessian of `Q` the update uses.
-    pub hessian: HessianChoice,
+    pub hessian: HessianKind,
     /// Transitions (plant steps) to run.
     pub transitions: usize,
     /// The step size `alpha`.
@@ -474,10 +474,7 @@ pub fn run_learning_resumable(
         })?;
     let settings = LearnerSettings {
         step_size: config.step_size,
-        hessian: match config.hessian {
-            HessianChoice::Exact => HessianKind::Exact,
-            HessianChoice::Paper => HessianKind::Approximate,
-        },
+        hessian: config.hessian,
         constraints,
         exploration_std: scenario.learning.exploration_std.to_vec(),
         seed: scenario.seeds.base,

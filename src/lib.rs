@@ -11,10 +11,13 @@ pub mod features;
 pub mod learn;
 pub mod mpc;
 pub mod policy_gradient;
+pub mod scenario;
 pub mod simulate;
 pub mod solve;
 pub mod stats;
 pub mod study;
+
+pub use scenario::{Scenario, ScenarioError};
 
 /// Errors of the application layer.
 #[derive(Debug, thiserror::Error)]
@@ -22,7 +25,7 @@ pub mod study;
 pub enum AppError {
     /// The scenario could not be loaded.
     #[error(transparent)]
-    Scenario(#[from] wmr_sim::ScenarioError),
+    Scenario(#[from] ScenarioError),
     /// An output file could not be written.
     #[error("cannot write `{path}`: {source}")]
     Write {
@@ -79,14 +82,13 @@ pub enum AppError {
 }
 
 /// The scenario of a command: the file at `path`, or without one the shipped scenario
-/// compiled into `wmr-sim` ([`wmr_sim::Scenario::PAPER_RON`]), so that the binary runs from any
-/// folder.
+/// compiled into the binary ([`Scenario::PAPER_RON`]), so that it runs from any folder.
 ///
 /// # Errors
 /// [`AppError::Scenario`] for a file that cannot be read, parsed or validated.
-pub fn load_scenario(path: Option<&std::path::Path>) -> Result<wmr_sim::Scenario, AppError> {
+pub fn load_scenario(path: Option<&std::path::Path>) -> Result<Scenario, AppError> {
     Ok(match path {
-        Some(path) => wmr_sim::Scenario::load(path)?,
-        None => wmr_sim::Scenario::paper()?,
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::paper()?,
     })
 }

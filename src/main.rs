@@ -14,16 +14,18 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+use clap::{Parser, Subcommand};
+use rl_lstdq::HessianKind;
 use rl_rnmpc::AppError;
 use rl_rnmpc::closed_loop_cli::{ClosedLoopOptions, closed_loop};
 use rl_rnmpc::evaluate::{EvaluateCliOptions, evaluate_cli};
 use rl_rnmpc::learn::{LearnOptions, learn};
+use rl_rnmpc::scenario::LearningMethod;
 use rl_rnmpc::simulate::{SimulateOptions, simulate};
-use rl_rnmpc::solve::{HessianKind, SolveOptions, solve};
+use rl_rnmpc::solve::{SolveOptions, solve};
 use rl_rnmpc::study::{StudyCliOptions, study_cli};
-use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::scenario::{HessianChoice, LearningMethod, Margin};
+use rnmpc_ocp::ocp::{Margin, Scheme};
 
 #[derive(Debug, Parser)]
 #[command(name = "rl-rnmpc", version, about = "RL-tuned approximate robust NMPC")]
@@ -32,54 +34,66 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum SchemeArg {
-    /// The approximate robust NMPC.
-    Rnmpc,
-    /// The nominal NMPC (no covariance, no margins).
-    Nominal,
-}
+/// A choice on the command line: its spelling, its help text and the value it stands for.
+type Choice<T> = (&'static str, &'static str, T);
 
-impl From<SchemeArg> for Scheme {
-    fn from(s: SchemeArg) -> Self {
-        match s {
-            SchemeArg::Rnmpc => Scheme::Robust,
-            SchemeArg::Nominal => Scheme::Nominal,
-        }
-    }
-}
+/// `--scheme`.
+const SCHEMES: &[Choice<Scheme>] = &[
+    ("rnmpc", "The approximate robust NMPC", Scheme::Robust),
+    (
+        "nominal",
+        "The nominal NMPC (no covariance, no margins)",
+        Scheme::Nominal,
+    ),
+];
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum MarginArg {
-    /// m(sigma) = sqrt(2 sigma).
-    Paper,
-    /// m(sigma) = sigma.
-    Radius,
-}
+/// `--margin`.
+const MARGINS: &[Choice<Margin>] = &[
+    ("paper", "m(sigma) = sqrt(2 sigma)", Margin::Paper),
+    ("radius", "m(sigma) = sigma", Margin::Radius),
+];
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum MethodArg {
-    /// Second-order LSTD Q-learning (the paper's).
-    Lstdq,
-    /// The deterministic policy gradient with an LSTD critic.
-    Dpg,
-}
+/// `--method` and `--methods`.
+const METHODS: &[Choice<LearningMethod>] = &[
+    (
+        "lstdq",
+        "Second-order LSTD Q-learning (the paper's)",
+        LearningMethod::Lstdq,
+    ),
+    (
+        "dpg",
+        "The deterministic policy gradient with an LSTD critic",
+        LearningMethod::Dpg,
+    ),
+];
 
-impl From<MethodArg> for LearningMethod {
-    fn from(m: MethodArg) -> Self {
-        match m {
-            MethodArg::Lstdq => LearningMethod::Lstdq,
-            MethodArg::Dpg => LearningMethod::Dpg,
-        }
-    }
-}
+/// `--hessian`.
+const HESSIANS: &[Choice<HessianKind>] = &[
+    (
+        "exact",
+        "The exact total second derivative",
+        HessianKind::Exact,
+    ),
+    ("paper", "The paper's d2L/dtheta2", HessianKind::Approximate),
+];
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum HessianArg {
-    /// The exact total second derivative.
-    Exact,
-    /// The paper's d2L/dtheta2.
-    Paper,
+/// The parser of one of `choices`: their spellings (with their help in `--help`), parsed
+/// into the value each stands for.
+fn choice<T: Copy + Send + Sync + 'static>(
+    choices: &'static [Choice<T>],
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(
+        choices
+            .iter()
+            .map(|&(name, help, _)| PossibleValue::new(name).help(help)),
+    )
+    .try_map(move |text| {
+        choices
+            .iter()
+            .find(|(name, _, _)| *name == text)
+            .map(|&(_, _, value)| value)
+            .ok_or_else(|| format!("`{text}` is not one of the possible values"))
+    })
 }
 
 #[derive(Debug, Subcommand)]
@@ -109,8 +123,8 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// The scheme.
-        #[arg(long, value_enum, default_value = "rnmpc")]
-        scheme: SchemeArg,
+        #[arg(long, value_parser = choice(SCHEMES), default_value = "rnmpc")]
+        scheme: Scheme,
         /// Steps (default: one lap).
         #[arg(long)]
         steps: Option<usize>,
@@ -165,14 +179,14 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// The learner (default: the scenario's `learning.method`).
-        #[arg(long, value_enum)]
-        method: Option<MethodArg>,
+        #[arg(long, value_parser = choice(METHODS))]
+        method: Option<LearningMethod>,
         /// Transitions (default: the scenario's, 8000).
         #[arg(long)]
         transitions: Option<usize>,
         /// Hessian of Q in the update (default: the scenario's).
-        #[arg(long, value_enum)]
-        hessian: Option<HessianArg>,
+        #[arg(long, value_parser = choice(HESSIANS))]
+        hessian: Option<HessianKind>,
         /// Seed of the plant and the exploration (default: the scenario's).
         #[arg(long)]
         seed: Option<u64>,
@@ -225,8 +239,8 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seeds: usize,
         /// Hessian of Q in the learner (default: the scenario's).
-        #[arg(long, value_enum)]
-        hessian: Option<HessianArg>,
+        #[arg(long, value_parser = choice(HESSIANS))]
+        hessian: Option<HessianKind>,
         /// Step size alpha of the learner (default: the scenario's).
         #[arg(long, value_parser = parse_positive)]
         alpha: Option<f64>,
@@ -234,8 +248,8 @@ enum Command {
         #[arg(long, value_parser = parse_positive)]
         max_step: Option<f64>,
         /// The learners (comma-separated; default: lstdq,dpg).
-        #[arg(long, value_enum, value_delimiter = ',')]
-        methods: Option<Vec<MethodArg>>,
+        #[arg(long, value_parser = choice(METHODS), value_delimiter = ',')]
+        methods: Option<Vec<LearningMethod>>,
         /// Number of held-out evaluation seeds (default: the scenario's, 5; 2 with
         /// --quick).
         #[arg(long)]
@@ -279,14 +293,14 @@ enum Command {
         #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
         action: Option<[f64; 2]>,
         /// The scheme.
-        #[arg(long, value_enum, default_value = "rnmpc")]
-        scheme: SchemeArg,
+        #[arg(long, value_parser = choice(SCHEMES), default_value = "rnmpc")]
+        scheme: Scheme,
         /// Margin function (default: the scenario's).
-        #[arg(long, value_enum)]
-        margin: Option<MarginArg>,
+        #[arg(long, value_parser = choice(MARGINS))]
+        margin: Option<Margin>,
         /// Also report this Hessian of the value in theta.
-        #[arg(long, value_enum)]
-        hessian: Option<HessianArg>,
+        #[arg(long, value_parser = choice(HESSIANS))]
+        hessian: Option<HessianKind>,
         /// Print JSON (the only output format).
         #[arg(long)]
         json: bool,
@@ -359,7 +373,7 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             theta,
         } => closed_loop(&ClosedLoopOptions {
             scenario,
-            scheme: scheme.into(),
+            scheme,
             steps,
             seed,
             csv,
@@ -403,12 +417,9 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
         } => {
             let summary = learn(&LearnOptions {
                 scenario,
-                method: method.map(Into::into),
+                method,
                 transitions,
-                hessian: hessian.map(|h| match h {
-                    HessianArg::Exact => HessianChoice::Exact,
-                    HessianArg::Paper => HessianChoice::Paper,
-                }),
+                hessian,
                 seed,
                 step_size: alpha,
                 max_step_norm: max_step,
@@ -457,13 +468,10 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
             transitions,
             seed,
             seeds,
-            hessian: hessian.map(|h| match h {
-                HessianArg::Exact => HessianChoice::Exact,
-                HessianArg::Paper => HessianChoice::Paper,
-            }),
+            hessian,
             step_size: alpha,
             max_step_norm: max_step,
-            methods: methods.map(|v| v.into_iter().map(Into::into).collect()),
+            methods,
             eval_seeds,
             first_eval_seed,
             eval_laps,
@@ -491,15 +499,9 @@ fn run(command: Command) -> Result<(String, bool), AppError> {
                 k0,
                 theta,
                 action,
-                scheme: scheme.into(),
-                margin: margin.map(|m| match m {
-                    MarginArg::Paper => Margin::Paper,
-                    MarginArg::Radius => Margin::Radius,
-                }),
-                hessian: hessian.map(|h| match h {
-                    HessianArg::Exact => HessianKind::Exact,
-                    HessianArg::Paper => HessianKind::Paper,
-                }),
+                scheme,
+                margin,
+                hessian,
             })?;
             let mut text = serde_json::to_string(&report).map_err(|e| AppError::Argument {
                 argument: "--json".into(),

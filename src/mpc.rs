@@ -6,6 +6,7 @@
 //! `Q(s, a)` (fixed `u_0`) have different fixed-variable sets, hence different KKT
 //! structures.
 
+use crate::Scenario;
 use rnmpc_model::obstacles::EllipticObstacles;
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
@@ -13,11 +14,9 @@ use rnmpc_ocp::nlp::{
     MuStrategy, PivotPairs, Settings, Solution, Solver, SolverError, SolverMemory, Status,
     WarmStart,
 };
-use rnmpc_ocp::ocp::{FeedbackGain, Margin, OcpConfig, OcpError, OcpModel, RobustOcp, Scheme};
+use rnmpc_ocp::ocp::{OcpConfig, OcpError, OcpModel, RobustOcp, Scheme};
 use rnmpc_sens::{RowSensitivity, SensitivityOptions, SensitivityResult, SensitivityWorkspace};
-use wmr_sim::Scenario;
 use wmr_sim::reference::FigureEight;
-use wmr_sim::scenario::{Feedback, Margin as ScenarioMargin};
 
 /// The robot's OCP type.
 pub type RobotOcp =
@@ -54,29 +53,17 @@ pub fn build_ocp(scenario: &Scenario, scheme: Scheme) -> Result<RobotOcp, MpcErr
         terminal_cost: scenario.terminal_cost(),
         constraints: scenario.obstacles(),
     };
-    let feedback = match &scenario.robust.feedback {
-        Feedback::Lqr => FeedbackGain::Lqr {
-            state_weights: scenario.cost.state_weights.to_vec(),
-            input_weights: scenario.cost.input_weights.to_vec(),
-            terminal_weights: scenario.cost.terminal_weights.to_vec(),
-        },
-        Feedback::Constant(k) => FeedbackGain::Constant(k.to_vec()),
-        Feedback::Zero => FeedbackGain::Zero,
-    };
     let config = OcpConfig {
         horizon: scenario.horizon,
         scheme,
-        margin: match scenario.robust.margin {
-            ScenarioMargin::Paper => Margin::Paper,
-            ScenarioMargin::Radius => Margin::Radius,
-        },
+        margin: scenario.robust.margin,
         sqrt_eps: scenario.robust.sqrt_eps,
         discount: scenario.cost.discount,
         slack_weights: scenario.cost.slack_weights.clone(),
         terminal_slack_weights: scenario.cost.terminal_slack_weights.clone(),
         input_lower: scenario.input_bounds.lower.to_vec(),
         input_upper: scenario.input_bounds.upper.to_vec(),
-        feedback,
+        feedback: scenario.robust.feedback.clone(),
     };
     let mut ocp = RobustOcp::new(model, config).map_err(in_scenario)?;
     ocp.set_theta(&scenario.theta.to_canonical())
@@ -210,9 +197,11 @@ pub struct WorkspaceMemory {
     pub last_good: Option<Solution>,
     /// Outcome counts of the solves so far.
     pub counts: StatusCounts,
-    /// The solver workspace's memory of earlier solves (degeneracy verdicts, the final
-    /// KKT system's equilibration).
+    /// The solver workspace's memory of earlier solves (degeneracy verdicts).
     pub solver: SolverMemory,
+    /// The Ruiz iterate the equilibration of the next final KKT system starts from
+    /// (`rnmpc_sens::FinalSystem::equilibration`).
+    pub equilibration: Vec<f64>,
 }
 
 /// One NLP (a fixed-variable pattern) with its solver workspace and warm start.
@@ -552,6 +541,7 @@ impl MpcController {
             last_good: w.last_good.clone(),
             counts: w.counts.clone(),
             solver: w.solver.memory(),
+            equilibration: w.sensitivities.final_system_ref().equilibration(&w.solver),
         }
     }
 
@@ -594,9 +584,11 @@ impl MpcController {
         if memory.last_good.is_some() != memory.last_success.is_some() {
             return Err("last_success and last_good must be both present or both absent".into());
         }
-        w.solver
-            .restore_memory(&memory.solver)
+        w.sensitivities
+            .final_system()
+            .restore_equilibration(&w.solver, &memory.equilibration)
             .map_err(|e| format!("solver: {e}"))?;
+        w.solver.restore_memory(&memory.solver);
         w.warm.clone_from(&memory.warm);
         w.last_success = memory.last_success;
         w.last_good.clone_from(&memory.last_good);

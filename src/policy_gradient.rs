@@ -24,16 +24,16 @@
 
 use std::time::Instant;
 
+use crate::Scenario;
+use crate::scenario::ParameterTies;
 use rl_lstdq::{
     DpgLearner, DpgRecordOutcome, DpgSettings, DpgUpdateReport, EvaluationFailure, ParameterError,
     PolicyApproximator, PolicyEvaluation, StateFeatures,
 };
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::SensitivityOptions;
-use wmr_sim::Scenario;
 use wmr_sim::closed_loop::StepRecord;
 use wmr_sim::laps::{LapRecorder, LapSummary};
-use wmr_sim::scenario::ParameterTies;
 
 use crate::AppError;
 use crate::closed_loop::FallbackPlan;

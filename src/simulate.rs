@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use wmr_sim::Scenario;
+use crate::Scenario;
 use wmr_sim::closed_loop::{ClosedLoopRun, run};
 use wmr_sim::controller::KanayamaController;
 
@@ -47,7 +47,7 @@ pub fn simulate(options: &SimulateOptions) -> Result<String, AppError> {
     let reference = scenario.figure_eight();
     let controller =
         KanayamaController::new(scenario.input_bounds.lower, scenario.input_bounds.upper);
-    let out = run(&scenario, scenario.total_steps(), |k, x| {
+    let out = run(&scenario.track(), scenario.total_steps(), |k, x| {
         controller.control(x, &reference.state(k), &reference.input(k))
     });
     if let Some(path) = &options.csv {

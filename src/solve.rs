@@ -8,24 +8,17 @@
 
 use std::path::PathBuf;
 
+use rl_lstdq::HessianKind;
 use rnmpc_ocp::nlp::Settings;
+use rnmpc_ocp::ocp::Margin;
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::SensitivityOptions;
 use serde::Serialize;
-use wmr_sim::scenario::{Margin, ThetaSpec};
+
+use crate::scenario::ThetaSpec;
 
 use crate::AppError;
 use crate::mpc::{MpcController, closed_loop_settings};
-
-/// Which Hessian of the value to report.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HessianKind {
-    /// The exact total second derivative (`L_tt - B' K^-1 B`, the Schur complement of the
-    /// final KKT system, `rnmpc_sens::SensitivityOptions::HESSIAN`).
-    Exact,
-    /// The paper's `d2L/dtheta2` at the primal-dual solution.
-    Paper,
-}
 
 /// Options of `rl-rnmpc solve`.
 #[derive(Debug, Clone)]
@@ -44,7 +37,10 @@ pub struct SolveOptions {
     pub scheme: Scheme,
     /// Margin override.
     pub margin: Option<Margin>,
-    /// Requested Hessian.
+    /// Requested Hessian: [`HessianKind::Exact`], the total second derivative
+    /// (`L_tt - B' K^-1 B`, the Schur complement of the final KKT system,
+    /// `rnmpc_sens::SensitivityOptions::HESSIAN`), or [`HessianKind::Approximate`], the
+    /// paper's `d2L/dtheta2` at the primal-dual solution.
     pub hessian: Option<HessianKind>,
 }
 
@@ -126,11 +122,11 @@ pub fn read_theta(path: &std::path::Path, horizon: usize) -> Result<Vec<f64>, Ap
 }
 
 /// A theta file's validation error, naming the entry (`theta.sigma[3]`).
-fn theta_error(path: &std::path::Path, e: wmr_sim::ScenarioError) -> AppError {
+fn theta_error(path: &std::path::Path, e: crate::ScenarioError) -> AppError {
     AppError::Theta {
         path: path.display().to_string(),
         reason: match e {
-            wmr_sim::ScenarioError::Invalid { field, reason } => format!("`{field}` {reason}"),
+            crate::ScenarioError::Invalid { field, reason } => format!("`{field}` {reason}"),
             other => other.to_string(),
         },
     }
@@ -180,7 +176,7 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
         (Some(s), true) => {
             let h = match options.hessian {
                 Some(HessianKind::Exact) => Some(&s.exact_hessian),
-                Some(HessianKind::Paper) => Some(&s.paper_hessian),
+                Some(HessianKind::Approximate) => Some(&s.paper_hessian),
                 None => None,
             };
             (
@@ -209,7 +205,7 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
         hessian,
         hessian_kind: options.hessian.map(|h| match h {
             HessianKind::Exact => "exact",
-            HessianKind::Paper => "paper",
+            HessianKind::Approximate => "paper",
         }),
         theta_names: (0..p).map(|i| names.name(i)).collect(),
     })

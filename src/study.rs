@@ -23,14 +23,14 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
+use crate::Scenario;
+use crate::scenario::LearningMethod;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use rl_lstdq::UpdateReport;
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 use wmr_sim::closed_loop::StepRecord;
 use wmr_sim::laps::LapSummary;
-use wmr_sim::scenario::LearningMethod;
 
 use crate::AppError;
 use crate::closed_loop::{Prediction, run_scheme_observed};
@@ -680,7 +680,7 @@ pub struct StudyCliOptions {
     /// Number of seeds: `seed, seed + 1, ...`.
     pub seeds: usize,
     /// Hessian override.
-    pub hessian: Option<wmr_sim::scenario::HessianChoice>,
+    pub hessian: Option<rl_lstdq::HessianKind>,
     /// Step-size override.
     pub step_size: Option<f64>,
     /// Trust-region override.
@@ -836,7 +836,11 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
     let _ = writeln!(meta, "laps={laps}");
     let _ = writeln!(meta, "transitions={}", learning.transitions);
     let _ = writeln!(meta, "batch_size={}", scenario.learning.batch_size);
-    let _ = writeln!(meta, "hessian={:?}", learning.hessian);
+    let _ = writeln!(
+        meta,
+        "hessian={}",
+        crate::scenario::hessian_name(learning.hessian)
+    );
     let _ = writeln!(meta, "step_size={}", learning.step_size);
     let _ = writeln!(
         meta,

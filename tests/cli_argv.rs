@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use wmr_sim::Scenario;
+use rl_rnmpc::Scenario;
 
 /// How long one run may take before it is killed (not a failure).
 const LIMIT: Duration = Duration::from_secs(3);

@@ -1,10 +1,10 @@
 //! A closed-loop lap of the nominal NMPC and of the robust NMPC on the real plant (the
 //! scenario's seed), warm-started, with every solve's status counted.
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::closed_loop::run_scheme;
 use rl_rnmpc::mpc::closed_loop_settings;
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 
 #[test]
 fn one_lap_of_each_scheme_without_a_solver_failure() {

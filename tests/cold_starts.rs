@@ -4,11 +4,11 @@
 //! `-1e11`; with only the zero diagonals paired, the factorisation of those Newton
 //! matrices failed and 23 of 96 such one-off solves did not converge.
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::mpc::{MpcController, Start, closed_loop_settings};
 use rnmpc_ocp::nlp::Settings;
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::SensitivityOptions;
-use wmr_sim::Scenario;
 
 /// The settings of `rl-rnmpc solve`.
 fn solve_settings() -> Settings {

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use wmr_sim::Scenario;
+use rl_rnmpc::Scenario;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rl-rnmpc"))

@@ -26,12 +26,12 @@ use std::time::Duration;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rl_rnmpc::Scenario;
 use rl_rnmpc::checkpoint::LearningCheckpoint;
 use rl_rnmpc::learn::{LearningConfig, run_learning_resumable, theta_ron};
 use rl_rnmpc::mpc::{MpcController, closed_loop_settings};
 use rl_rnmpc::solve::read_theta;
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 
 /// Values a damaged or hand-edited file may hold where a number was.
 const EXTREMES: &[&str] = &[
@@ -528,7 +528,7 @@ fn mutated_scenarios_are_errors_naming_a_field_or_a_position() {
                 let s = Scenario::from_ron_str(&text, "<fuzz>")?;
                 // Already validated by from_ron_str; validate again as a caller would.
                 s.validate()?;
-                Ok::<_, wmr_sim::ScenarioError>(s)
+                Ok::<_, rl_rnmpc::ScenarioError>(s)
             }));
             match result {
                 Err(payload) => findings.push(finding(

@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use wmr_sim::Scenario;
+use rl_rnmpc::Scenario;
 
 /// Transitions of the run: 20 updates of 20, one lap of 320 steps finished.
 const TRANSITIONS: usize = 400;

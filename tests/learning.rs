@@ -4,12 +4,13 @@
 //! paper's Hessian; the same seed gives the same theta, bit for bit; a symmetric `M`
 //! stays symmetric and removes `A`'s antisymmetric null directions.
 
+use rl_lstdq::HessianKind;
+use rl_rnmpc::Scenario;
 use rl_rnmpc::learn::{LearnOptions, learn};
+use rl_rnmpc::scenario::ThetaSpec;
 use rnmpc_model::linalg::symmetric_eigenvalues;
-use wmr_sim::Scenario;
-use wmr_sim::scenario::{HessianChoice, ThetaSpec};
 
-fn options(hessian: HessianChoice, alpha: f64, out: &str) -> LearnOptions {
+fn options(hessian: HessianKind, alpha: f64, out: &str) -> LearnOptions {
     LearnOptions {
         method: None,
         scenario: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/wmr_paper.ron").into()),
@@ -42,8 +43,8 @@ fn check_feasible(theta: &[f64]) {
 fn one_update_moves_theta_and_stays_feasible() {
     let initial = Scenario::paper().unwrap().theta.to_canonical();
     for (hessian, name) in [
-        (HessianChoice::Exact, "exact"),
-        (HessianChoice::Paper, "paper"),
+        (HessianKind::Exact, "exact"),
+        (HessianKind::Approximate, "paper"),
     ] {
         let out = format!("rl-rnmpc-learning-test-{name}");
         let summary = learn(&options(hessian, 1e-2, &out)).unwrap();
@@ -83,13 +84,13 @@ fn one_update_moves_theta_and_stays_feasible() {
 #[test]
 fn same_seed_same_theta_bit_for_bit() {
     let a = learn(&options(
-        HessianChoice::Exact,
+        HessianKind::Exact,
         1e-2,
         "rl-rnmpc-learning-seed-a",
     ))
     .unwrap();
     let b = learn(&options(
-        HessianChoice::Exact,
+        HessianKind::Exact,
         1e-2,
         "rl-rnmpc-learning-seed-b",
     ))
@@ -100,7 +101,7 @@ fn same_seed_same_theta_bit_for_bit() {
 
 #[test]
 fn a_symmetric_m_stays_symmetric_and_leaves_one_null_direction() {
-    let mut o = options(HessianChoice::Exact, 1e-2, "rl-rnmpc-learning-symmetric-m");
+    let mut o = options(HessianKind::Exact, 1e-2, "rl-rnmpc-learning-symmetric-m");
     o.symmetric_m = true;
     let summary = learn(&o).unwrap();
     let u = &summary.updates[0];

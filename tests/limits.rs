@@ -5,13 +5,13 @@
 use std::path::PathBuf;
 
 use rl_rnmpc::AppError;
+use rl_rnmpc::Scenario;
 use rl_rnmpc::closed_loop_cli::{ClosedLoopOptions, closed_loop};
 use rl_rnmpc::evaluate::{EvaluateCliOptions, evaluate_cli};
 use rl_rnmpc::learn::{LearnOptions, learn};
 use rl_rnmpc::simulate::{SimulateOptions, simulate};
 use rl_rnmpc::study::{StudyCliOptions, study_cli};
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 use wmr_sim::closed_loop::MAX_RUN_STEPS;
 
 fn scenario() -> PathBuf {
@@ -62,10 +62,10 @@ fn a_closed_loop_longer_than_the_limit_is_refused_before_it_starts() {
 #[test]
 fn a_learning_run_without_an_update_is_refused() {
     for (method, transitions) in [
-        (wmr_sim::scenario::LearningMethod::Lstdq, 0),
-        (wmr_sim::scenario::LearningMethod::Lstdq, 99),
-        (wmr_sim::scenario::LearningMethod::Dpg, 1999),
-        (wmr_sim::scenario::LearningMethod::Lstdq, MAX_RUN_STEPS + 1),
+        (rl_rnmpc::scenario::LearningMethod::Lstdq, 0),
+        (rl_rnmpc::scenario::LearningMethod::Lstdq, 99),
+        (rl_rnmpc::scenario::LearningMethod::Dpg, 1999),
+        (rl_rnmpc::scenario::LearningMethod::Lstdq, MAX_RUN_STEPS + 1),
     ] {
         let out = std::env::temp_dir().join(format!(
             "rl-rnmpc-limits-{}-{transitions}",
@@ -169,8 +169,8 @@ fn seed_counts_and_seed_ranges_that_overflow_are_refused() {
 fn update_numbers_that_would_wrap_are_refused() {
     let out = std::env::temp_dir().join(format!("rl-rnmpc-limits-first-{}", std::process::id()));
     for method in [
-        wmr_sim::scenario::LearningMethod::Lstdq,
-        wmr_sim::scenario::LearningMethod::Dpg,
+        rl_rnmpc::scenario::LearningMethod::Lstdq,
+        rl_rnmpc::scenario::LearningMethod::Dpg,
     ] {
         let e = learn(&LearnOptions {
             method: Some(method),

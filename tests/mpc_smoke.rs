@@ -1,8 +1,8 @@
 //! A first look: the robust and nominal NMPC of the shipped scenario solve at the start.
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::mpc::{MpcController, Start, closed_loop_settings};
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 
 #[test]
 fn both_schemes_solve_at_the_initial_state() {

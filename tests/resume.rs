@@ -7,13 +7,13 @@ use std::path::{Path, PathBuf};
 
 use rl_lstdq::UpdateReport;
 use rl_rnmpc::AppError;
+use rl_rnmpc::Scenario;
 use rl_rnmpc::checkpoint::{
     CHECKPOINT_FORMAT, CachedValue, CheckpointConfig, Degeneracy, GoodSolution, LapsCheckpoint,
     LearnerCheckpoint, LearningCheckpoint, PrimalDual, SolverCheckpoint, WorkspaceCheckpoint,
     scenario_hash,
 };
 use rl_rnmpc::learn::{LearnOptions, LearningConfig, LearningRun, learn, run_learning_resumable};
-use wmr_sim::Scenario;
 use wmr_sim::laps::LapSummary;
 
 /// The shipped scenario with batches of 20 transitions, 70 transitions: updates after
@@ -371,7 +371,7 @@ fn a_checkpoint_of_another_run_is_refused_naming_the_mismatch() {
     c2.step_size *= 2.0;
     assert!(refused(&cp, &s, &c2).contains("`step_size`"));
     let mut c2 = c.clone();
-    c2.hessian = wmr_sim::scenario::HessianChoice::Paper;
+    c2.hessian = rl_lstdq::HessianKind::Approximate;
     assert!(refused(&cp, &s, &c2).contains("`hessian`"));
     let mut c2 = c.clone();
     c2.max_step_norm = None;

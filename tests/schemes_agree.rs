@@ -2,10 +2,10 @@
 //! robust NMPC at `Lambda = 0` equals the nominal NMPC up to the smoothing constant
 //! `m(sigma) sqrt(eps)` of the guarded root.
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::mpc::{build_ocp, closed_loop_settings};
 use rnmpc_ocp::nlp::{Nlp, PivotPairs, Settings, Solver, WarmStart};
 use rnmpc_ocp::ocp::Scheme;
-use wmr_sim::Scenario;
 
 fn window(s: &Scenario, k0: usize) -> (Vec<f64>, Vec<f64>) {
     let r = s.figure_eight();

@@ -10,11 +10,11 @@
 //! policy, which sets the `dpi` and Hessian tolerances. Measured worst errors are printed
 //! (`--nocapture`) and recorded in `docs/sensitivities.md`.
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::mpc::{Evaluation, MpcController, Start};
 use rnmpc_ocp::nlp::Settings;
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::SensitivityOptions;
-use wmr_sim::Scenario;
 
 /// A fixed final barrier (`mu_target`): the solution is then a smooth function of
 /// `theta`, its implicit-function derivatives are exact, and finite differences of

@@ -2,14 +2,14 @@
 //! two give the same numbers, bit for bit; the held-out evaluation pairs every candidate
 //! on the same disturbances; and its data files hold what they claim.
 
+use rl_rnmpc::Scenario;
 use rl_rnmpc::learn::LearningConfig;
 use rl_rnmpc::policy_gradient::DpgConfig;
+use rl_rnmpc::scenario::LearningMethod;
 use rl_rnmpc::study::{
     EvaluationPlan, RunKind, Study, StudyOptions, learned_name, prediction_steps, run_study,
     write_data,
 };
-use wmr_sim::Scenario;
-use wmr_sim::scenario::LearningMethod;
 
 fn options(jobs: usize) -> StudyOptions {
     let scenario = Scenario::paper().expect("the shipped scenario");

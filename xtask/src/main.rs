@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 use std::time::Instant;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 
 use crate::data::StudyData;
 use crate::figures::FIGURES;
@@ -38,14 +38,6 @@ use crate::figures::FIGURES;
 struct Cli {
     #[command(subcommand)]
     task: Task,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum HessianArg {
-    /// The exact total second derivative of Q.
-    Exact,
-    /// The paper's d2L/dtheta2.
-    Paper,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -69,9 +61,10 @@ struct ReproduceArgs {
     /// Scenario file.
     #[arg(long, default_value = "scenarios/wmr_paper.ron")]
     scenario: PathBuf,
-    /// Hessian of Q in the learner (default: the scenario's).
-    #[arg(long, value_enum)]
-    hessian: Option<HessianArg>,
+    /// Hessian of Q in the learner, `exact` or `paper` (default: the scenario's); passed
+    /// to the study, which checks it.
+    #[arg(long)]
+    hessian: Option<String>,
     /// Step size alpha of the learner (default: the scenario's).
     #[arg(long)]
     alpha: Option<f64>,
@@ -383,11 +376,8 @@ fn reproduce(args: &ReproduceArgs) -> Result<(), String> {
         if args.no_sweep {
             cmd.arg("--no-sweep");
         }
-        if let Some(h) = args.hessian {
-            cmd.arg("--hessian").arg(match h {
-                HessianArg::Exact => "exact",
-                HessianArg::Paper => "paper",
-            });
+        if let Some(h) = &args.hessian {
+            cmd.arg("--hessian").arg(h);
         }
         eprintln!(
             "[xtask] stage 3/4: the study (closed loops, learning, held-out evaluation) -> {}",

@@ -22,6 +22,7 @@ use crate::error::ParameterError;
 
 /// Which Hessian of `Q` in `theta` the learner asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum HessianKind {
     /// The exact total second derivative `d2 Q / d theta2`.
     #[default]

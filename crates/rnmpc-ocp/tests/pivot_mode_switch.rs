@@ -39,7 +39,7 @@ fn a_switched_workspace_solves_as_a_fresh_one_in_that_mode() {
         switching.set_settings(settings(mode)).unwrap();
         let memory = switching.memory();
         let mut fresh = Solver::new(&ocp, settings(mode)).unwrap();
-        fresh.restore_memory(&memory).unwrap();
+        fresh.restore_memory(&memory);
         let a = switching.solve(&mut ocp, None).unwrap().clone();
         let b = fresh.solve(&mut ocp, None).unwrap().clone();
         assert!(

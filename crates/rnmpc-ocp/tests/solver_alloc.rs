@@ -75,23 +75,6 @@ fn warm_solves_do_not_allocate() {
             n_alloc, 0,
             "HS071 {strategy:?}: warm start allocated {n_alloc} times"
         );
-        // the final KKT solve is allocation-free too
-        let mut rx = vec![1.0; 4];
-        let mut rg = vec![1.0; 2];
-        let (r, n_alloc) = count(|| solver.solve_kkt(&mut rx, &mut rg));
-        assert!(r.is_ok());
-        assert_eq!(n_alloc, 0, "solve_kkt allocated {n_alloc} times");
-        // many right-hand sides: the first call sizes the buffers, the next allocates nothing
-        let (mut rx, mut rg) = (vec![1.0; 4 * 12], vec![1.0; 2 * 12]);
-        assert!(
-            solver
-                .solve_kkt_columns(&mut rx, &mut rg, 12, 1e-14)
-                .is_ok()
-        );
-        let (r, n_alloc) = count(|| solver.solve_kkt_columns(&mut rx, &mut rg, 12, 1e-14));
-        assert!(r.is_ok());
-        assert_eq!(n_alloc, 0, "solve_kkt_columns allocated {n_alloc} times");
-
         // a banded chain with a fixed variable
         let mut c = Chain { n: 200, x0: 0.5 };
         let mut solver = Solver::new(

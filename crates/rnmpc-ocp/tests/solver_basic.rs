@@ -288,7 +288,7 @@ fn bad_input_is_an_error_not_a_panic() {
     // no final KKT system before a solve
     let mut fresh = Solver::new(&Hs071::default(), Settings::default()).unwrap();
     assert!(matches!(
-        fresh.solve_kkt(&mut [0.0; 4], &mut [0.0; 2]),
+        fresh.final_kkt(),
         Err(SolverError::KktUnavailable(_))
     ));
     // nor after a solve that did not ask for it, which says so; the same solution
@@ -299,7 +299,7 @@ fn bad_input_is_an_error_not_a_panic() {
     let mut p = Hs071::default();
     let mut lean = Solver::new(&p, no_kkt).unwrap();
     let x_lean = lean.solve(&mut p, None).unwrap().x.clone();
-    match lean.solve_kkt(&mut [0.0; 4], &mut [0.0; 2]) {
+    match lean.final_kkt().map(|k| k.version) {
         Err(SolverError::KktUnavailable(why)) => assert!(why.contains("final_kkt"), "{why}"),
         other => panic!("expected KktUnavailable, got {other:?}"),
     }
@@ -377,65 +377,6 @@ fn mu_target_keeps_the_barrier() {
 }
 
 #[test]
-fn final_kkt_system_gives_parametric_sensitivities() {
-    // d x*/d b of  sum x_i^2 = 40 + b  by one KKT solve, against central differences.
-    let settings = Settings {
-        tol: 1e-11,
-        ..Settings::default()
-    };
-    let mut p = Hs071::default();
-    let mut solver = Solver::new(&p, settings).unwrap();
-    solver.solve(&mut p, None).unwrap();
-    let mut rx = vec![0.0; 4];
-    let mut rg = vec![0.0, 1.0];
-    let rel = solver.solve_kkt(&mut rx, &mut rg).unwrap();
-    assert!(rel < 1e-13, "relative residual {rel}");
-    // the exposed matrix reproduces the right-hand side
-    {
-        let k = solver.final_kkt_matrix().unwrap();
-        assert_eq!(k.dim, 6);
-        let mut v = vec![0.0; k.dim];
-        for (t, &j) in k.free_variables.iter().enumerate() {
-            v[t] = rx[j];
-        }
-        for (t, &i) in k.active_rows.iter().enumerate() {
-            v[k.free_variables.len() + t] = rg[i];
-        }
-        let mut out = vec![0.0; k.dim];
-        k.multiply(&v, &mut out);
-        let expect = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
-        for t in 0..k.dim {
-            assert!((out[t] - expect[t]).abs() < 1e-12, "K v = {out:?}");
-        }
-    }
-    let h = 1e-5;
-    let mut xs = [[0.0; 4]; 2];
-    for (s, sign) in [(0, 1.0), (1, -1.0)] {
-        p.eq_shift = sign * h;
-        let sol = solver.solve(&mut p, None).unwrap();
-        assert_eq!(sol.status, Status::Solved);
-        xs[s].copy_from_slice(&sol.x);
-    }
-    for j in 0..4 {
-        let fd = (xs[0][j] - xs[1][j]) / (2.0 * h);
-        assert!((fd - rx[j]).abs() < 1e-4, "dx[{j}]: fd {fd} kkt {}", rx[j]);
-    }
-}
-
-#[derive(Clone, Default)]
-struct SharedBuf(Arc<Mutex<Vec<u8>>>);
-
-impl std::io::Write for SharedBuf {
-    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-        self.0.lock().unwrap().extend_from_slice(b);
-        Ok(b.len())
-    }
-    fn flush(&mut self) -> std::io::Result<()> {
-        Ok(())
-    }
-}
-
-#[test]
 fn log_and_observer() {
     let mut p = Hs071::default();
     let mut solver = Solver::new(&p, Settings::default()).unwrap();
@@ -466,4 +407,17 @@ fn log_and_observer() {
         "iter    objective    inf_pr   inf_du lg(mu)  ||d||  lg(rg) alpha_du alpha_pr  ls"
     ));
     assert_eq!(text.lines().count(), iters + 2);
+}
+
+#[derive(Clone, Default)]
+struct SharedBuf(Arc<Mutex<Vec<u8>>>);
+
+impl std::io::Write for SharedBuf {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
 }

@@ -2,6 +2,7 @@
 
 use rnmpc_ocp::nlp::{Nlp, Solution, Solver, SolverError};
 
+use crate::final_system::FinalSystem;
 use crate::kkt::OwnKkt;
 
 /// The derivatives of a problem with respect to its `p` parameters at `(x, lambda)`.
@@ -34,7 +35,7 @@ pub trait ParametricNlp: Nlp {
 
 /// The largest backward error of the solver's final KKT solve accepted for the
 /// sensitivities; above it they switch to the equilibrated LU of [`crate::kkt`]. The error
-/// is the one [`Solver::solve_kkt_columns`] reports: normwise, of the symmetrically
+/// is the one [`FinalSystem::solve_columns`] reports: normwise, of the symmetrically
 /// equilibrated system, `||S (b - K v)|| / (||S b|| + ||S K S|| ||S^-1 v||)`.
 pub const KKT_RESIDUAL_LIMIT: f64 = 1e-10;
 
@@ -51,7 +52,7 @@ pub struct SensitivityOptions {
     pub primal_dual: bool,
     /// The exact Hessian `d2V/dtheta2` (implies `paper_hessian`, which it contains).
     /// Without `primal_dual` it is the Schur complement of the final KKT system
-    /// ([`Solver::kkt_schur_complement`]), about half the work of the columns of
+    /// ([`FinalSystem::schur_complement`]), about half the work of the columns of
     /// `dz*/dtheta`; with it, it is assembled from those columns.
     pub exact_hessian: bool,
     /// Keep the final KKT system for the sensitivities of a few variables
@@ -116,7 +117,7 @@ pub struct SensitivityResult {
     /// Which factorisation the KKT solves used.
     pub kkt_source: KktSource,
     /// The exact Hessian came from the Schur complement of the final KKT system
-    /// ([`Solver::kkt_schur_complement`]; `kkt_residual` is then its check's backward
+    /// ([`FinalSystem::schur_complement`]; `kkt_residual` is then its check's backward
     /// error), not from the columns of `dz*/dtheta`.
     pub schur_complement: bool,
 }
@@ -198,8 +199,10 @@ pub struct SensitivityWorkspace {
     rhs_g: Vec<f64>,
     /// `B' K^-1 B` of the Schur-complement path (`p x p`).
     schur: Vec<f64>,
-    /// Skip the solver's factorisation and use the LU of [`crate::kkt`] directly.
+    /// Skip the final system's factorisation and use the LU of [`crate::kkt`] directly.
     own_kkt_only: bool,
+    /// The factorisation of the solver's final KKT system, kept across calls.
+    final_system: FinalSystem,
 }
 
 /// `v` resized to `len` and zeroed (allocates only when it grows).
@@ -267,7 +270,13 @@ impl SensitivityWorkspace {
         let first = if self.own_kkt_only {
             Err(SolverError::KktUnavailable("not requested"))
         } else {
-            solver.solve_kkt_columns(&mut self.rhs_x, &mut self.rhs_g, r, KKT_REFINEMENT_TARGET)
+            self.final_system.solve_columns(
+                solver,
+                &mut self.rhs_x,
+                &mut self.rhs_g,
+                r,
+                KKT_REFINEMENT_TARGET,
+            )
         };
         out.kkt_residual = match first {
             Ok(res) if res <= KKT_RESIDUAL_LIMIT => res,
@@ -320,6 +329,17 @@ impl SensitivityWorkspace {
         Self::default()
     }
 
+    /// The factorisation of the solver's final KKT system that the sensitivities use
+    /// (for solves of one's own, and for its equilibration's memory).
+    pub fn final_system(&mut self) -> &mut FinalSystem {
+        &mut self.final_system
+    }
+
+    /// [`SensitivityWorkspace::final_system`], read-only (e.g. for its equilibration).
+    pub fn final_system_ref(&self) -> &FinalSystem {
+        &self.final_system
+    }
+
     /// Which factorisation solves for `dz*/dtheta`: [`KktSource::Solver`] (the default:
     /// the solver's own, with the LU of [`crate::kkt`] as the fallback) or
     /// [`KktSource::Equilibrated`] (that LU only, e.g. to cross-check).
@@ -331,14 +351,14 @@ impl SensitivityWorkspace {
     /// (its vectors are resized; fields not requested are left empty).
     ///
     /// `dz*/dtheta` solves the final KKT system for the `p` right-hand sides
-    /// `-[L_x,theta ; g_theta]` at once ([`Solver::solve_kkt_columns`], the solver's own
+    /// `-[L_x,theta ; g_theta]` at once ([`FinalSystem::solve_columns`], the solver's own
     /// factorisation of the equilibrated matrix, refined against the exact one). If that
     /// factorisation is unavailable or its backward error exceeds [`KKT_RESIDUAL_LIMIT`],
     /// the equilibrated LU of [`crate::kkt`] solves them instead.
     ///
     /// The exact Hessian without `dz*/dtheta` (`primal_dual` off) is
     /// `L_theta,theta - B' K^-1 B`, `B = [L_x,theta ; g_theta]`, by
-    /// [`Solver::kkt_schur_complement`]. When its check's backward error exceeds
+    /// [`FinalSystem::schur_complement`]. When its check's backward error exceeds
     /// [`KKT_RESIDUAL_LIMIT`], when the factor's growth predicts that it would (then the
     /// complement is not even computed), or when the factorisation is unavailable, the
     /// columns are solved as above (refined, or by the LU) and the Hessian assembled from
@@ -390,7 +410,14 @@ impl SensitivityWorkspace {
             // (every entry is written: no zeroing)
             self.schur.resize(p * p, 0.0);
             let limit = KKT_RESIDUAL_LIMIT;
-            match solver.kkt_schur_complement(&d.mixed, &d.constraints, p, &mut self.schur, limit) {
+            match self.final_system.schur_complement(
+                solver,
+                &d.mixed,
+                &d.constraints,
+                p,
+                &mut self.schur,
+                limit,
+            ) {
                 Ok(err) if err <= KKT_RESIDUAL_LIMIT => {
                     // d2V = L_tt + B' dz = L_tt - B' K^-1 B.
                     let (h, lt, sc) = (&mut out.exact_hessian, &d.hessian, &self.schur);
@@ -425,7 +452,8 @@ impl SensitivityWorkspace {
         let first = if self.own_kkt_only {
             Err(SolverError::KktUnavailable("not requested"))
         } else {
-            solver.solve_kkt_columns(dx, dl, p, KKT_REFINEMENT_TARGET)
+            self.final_system
+                .solve_columns(solver, dx, dl, p, KKT_REFINEMENT_TARGET)
         };
         out.kkt_residual = match first {
             Ok(r) if r <= KKT_RESIDUAL_LIMIT => r,

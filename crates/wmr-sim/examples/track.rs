@@ -17,12 +17,58 @@
 //! cargo run -p wmr-sim --example track --release -- [--laps N] [--seed S] [--scenario FILE.ron]
 //! ```
 //!
-//! Without `--scenario` the study's scenario compiled into the crate
-//! (`Scenario::paper()`, `scenarios/wmr_paper.ron`) is used.
+//! Without `--scenario` the study's scenario compiled into the example
+//! (`scenarios/wmr_paper.ron`) is used. Of a scenario file it reads the plant-side
+//! sections, typed in `wmr_sim::scenario`, and skips the others (the MPC's and the
+//! learners').
 
-use wmr_sim::Scenario;
-use wmr_sim::closed_loop::{ClosedLoopRun, run};
+use serde::Deserialize;
+use wmr_sim::closed_loop::{ClosedLoopRun, Track, run};
 use wmr_sim::controller::KanayamaController;
+use wmr_sim::plant::Plant;
+use wmr_sim::scenario::{CostSpec, InputBounds, NoiseSpec, ObstacleSpec, ReferenceSpec, Seeds};
+
+/// The plant-side sections of a scenario file.
+#[derive(Debug, Deserialize)]
+#[serde(rename = "Scenario")]
+struct Robot {
+    name: String,
+    sampling_time: f64,
+    initial_state: [f64; 3],
+    reference: ReferenceSpec,
+    obstacles: Vec<ObstacleSpec>,
+    input_bounds: InputBounds,
+    cost: CostSpec,
+    noise: NoiseSpec,
+    seeds: Seeds,
+}
+
+impl Robot {
+    /// Reads and checks the plant-side sections of the scenario file `text`.
+    fn from_ron_str(text: &str) -> Result<Self, Box<dyn std::error::Error>> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let robot: Robot = ron::from_str(text)?;
+        wmr_sim::scenario::validate_sampling_time(robot.sampling_time)?;
+        robot.reference.validate()?;
+        wmr_sim::scenario::validate_obstacles(&robot.obstacles)?;
+        robot.input_bounds.validate()?;
+        robot.cost.validate(robot.obstacles.len())?;
+        robot.noise.validate()?;
+        Ok(robot)
+    }
+
+    /// The plant, the reference, the baseline cost and the initial state of a run.
+    fn track(&self) -> Track {
+        Track {
+            plant: Plant::new(self.sampling_time, self.noise.levels(), self.seeds.base),
+            reference: self.reference.figure_eight(self.sampling_time),
+            cost: self
+                .cost
+                .baseline_cost(wmr_sim::scenario::obstacles(&self.obstacles)),
+            initial_state: self.initial_state,
+        }
+    }
+}
 
 fn report(name: &str, out: &ClosedLoopRun) {
     println!("{name}:");
@@ -52,33 +98,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             other => return Err(format!("unknown argument {other}").into()),
         }
     }
-    let mut scenario = match &path {
-        Some(p) => Scenario::load(p)?,
-        None => Scenario::paper()?,
+    let text = match &path {
+        Some(p) => std::fs::read_to_string(p)?,
+        None => include_str!("../scenarios/wmr_paper.ron").to_string(),
     };
+    let mut scenario = Robot::from_ron_str(&text)?;
     if let Some(s) = seed {
         scenario.seeds.base = s;
     }
-    scenario.laps = laps.max(1);
-    let steps = scenario.total_steps();
+    let laps = laps.max(1);
+    let steps = laps.saturating_mul(scenario.reference.lap_steps);
     println!(
         "scenario `{}`: {} obstacles, Ts = {} s, {} laps of {} steps, seed {}",
         scenario.name,
         scenario.obstacles.len(),
         scenario.sampling_time,
-        scenario.laps,
+        laps,
         scenario.reference.lap_steps,
         scenario.seeds.base
     );
 
     // The controller is any closure `(k, &s_k) -> a_k`.
-    let reference = scenario.figure_eight();
-    let open_loop = run(&scenario, steps, |k, _x| reference.input(k));
+    let track = scenario.track();
+    let reference = track.reference;
+    let open_loop = run(&track, steps, |k, _x| reference.input(k));
     report("feedforward (u_ref only)", &open_loop);
 
     let (lower, upper) = (scenario.input_bounds.lower, scenario.input_bounds.upper);
     let kanayama = KanayamaController::new(lower, upper);
-    let tracked = run(&scenario, steps, |k, x| {
+    let tracked = run(&track, steps, |k, x| {
         kanayama.control(x, &reference.state(k), &reference.input(k))
     });
     report("kanayama (k_x = 1, k_y = 10, k_psi = 3)", &tracked);

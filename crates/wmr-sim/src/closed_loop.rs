@@ -7,8 +7,10 @@
 //! [`crate::controller::KanayamaController`] all drive the same loop with common random
 //! numbers (the same seed gives the same disturbance sequence whatever the controller).
 
-use crate::Scenario;
+use crate::cost::BaselineCost;
 use crate::laps::{LapRecorder, LapSummary};
+use crate::plant::Plant;
+use crate::reference::FigureEight;
 
 /// The most steps a run may have: a run keeps every step in memory (a
 /// [`StepRecord`] and, in the application, its solve statistics: about 100 bytes a step,
@@ -50,17 +52,31 @@ pub struct ClosedLoopRun {
     pub laps: Vec<LapSummary>,
 }
 
-/// Runs `steps` steps of the scenario's plant from its initial state under `controller`,
-/// which is called as `controller(k, &s_k)`.
-pub fn run<C>(scenario: &Scenario, steps: usize, mut controller: C) -> ClosedLoopRun
+/// What a closed loop runs on: the plant (seeded), the reference and the baseline cost
+/// the steps are judged by (laps of the reference's `lap_steps`), and the initial state.
+#[derive(Debug, Clone)]
+pub struct Track {
+    /// The real plant, at the start of its disturbance stream.
+    pub plant: Plant,
+    /// The reference path.
+    pub reference: FigureEight,
+    /// The baseline cost `L`.
+    pub cost: BaselineCost,
+    /// The initial state `s_0`.
+    pub initial_state: [f64; 3],
+}
+
+/// Runs `steps` steps of the track's plant (a copy, from the start of its stream) from its
+/// initial state under `controller`, which is called as `controller(k, &s_k)`.
+pub fn run<C>(track: &Track, steps: usize, mut controller: C) -> ClosedLoopRun
 where
     C: FnMut(usize, &[f64; 3]) -> [f64; 2],
 {
-    let reference = scenario.figure_eight();
-    let cost = scenario.baseline_cost();
-    let mut plant = scenario.plant();
-    let mut laps = LapRecorder::new(scenario.reference.lap_steps);
-    let mut x = scenario.initial_state;
+    let reference = &track.reference;
+    let cost = &track.cost;
+    let mut plant = track.plant.clone();
+    let mut laps = LapRecorder::new(reference.lap_steps);
+    let mut x = track.initial_state;
     let mut records = Vec::with_capacity(initial_capacity(steps));
     for k in 0..steps {
         let a = controller(k, &x);

@@ -8,8 +8,10 @@
 //!   per-lap bookkeeping (320 steps a lap);
 //! * [`closed_loop`]: the plant run under any controller closure, with laps recorded;
 //! * [`controller`]: a hand-written kinematic tracking law to drive the simulator;
-//! * [`scenario`]: the [`Scenario`] type, loaded from RON and validated, the single source
-//!   of every number of the shipped study (`scenarios/wmr_paper.ron`).
+//! * [`scenario`]: the plant-side sections of a scenario file (reference, obstacles,
+//!   input bounds, costs, noise, seeds), each with its checks, and the limits of every
+//!   value; the shipped study's file is `scenarios/wmr_paper.ron`, read whole by the
+//!   application layer.
 //!
 //! The robot's model itself (the unicycle with disturbances, the tracking cost, the
 //! obstacles) lives in `rnmpc-model`, so that an MPC can use it without the simulator.
@@ -24,4 +26,4 @@ pub mod plant;
 pub mod reference;
 pub mod scenario;
 
-pub use scenario::{Scenario, ScenarioError};
+pub use scenario::InvalidField;

@@ -1,60 +1,42 @@
-//! The study's configuration: every number of the reproduction, in one RON file.
+//! The plant-side sections of a study's scenario file, with their checks.
 //!
-//! `scenarios/wmr_paper.ron` holds the defaults of the project's spec (plant, reference,
-//! obstacles, costs, robust-MPC options, the initial `theta`, learning settings, seeds).
-//! [`Scenario::from_ron_str`] parses (reporting line and column of a malformed file) and
-//! [`Scenario::validate`] rejects inconsistent values with the name of the field.
-//!
-//! `theta` is stored structured ([`ThetaSpec`]); [`ThetaSpec::to_canonical`] flattens it
-//! in the spec's canonical order
-//! `[M (3x3 row-major) | dbar_0..dbar_{N-1} | Lambda upper triangle | sigma_1..sigma_N]`.
+//! A scenario file (RON, `scenarios/wmr_paper.ron`) is read by the application layer
+//! (`rl_rnmpc::Scenario`); the sections that describe the robot and its world are typed
+//! here: the figure-eight ([`ReferenceSpec`]), the obstacles ([`ObstacleSpec`]), the
+//! input bounds ([`InputBounds`]), the costs ([`CostSpec`]), the plant's disturbances
+//! ([`NoiseSpec`]) and the seeds ([`Seeds`]). Each has a `validate` that names the
+//! offending field by its dotted path in the file ([`InvalidField`]), builders of the
+//! simulator's objects ([`ReferenceSpec::figure_eight`], [`obstacles`],
+//! [`CostSpec::baseline_cost`], [`NoiseSpec::levels`]), and the limits every value of a
+//! scenario is held to ([`MAX_MAGNITUDE`], [`MAX_WEIGHT`], [`SAMPLING_TIME_RANGE`],
+//! [`MIN_OBSTACLE_RADIUS`], [`MIN_LAP_STEPS`]). The checks ([`finite`], [`positive`],
+//! [`non_negative`], [`at_most`], [`length`]) are public so that the other sections of a
+//! scenario are judged by the same rules and messages.
 
-use std::path::Path;
-
-use rnmpc_model::linalg::symmetric_eigenvalues;
 use rnmpc_model::obstacles::{EllipticObstacle, EllipticObstacles};
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
-use rnmpc_model::unicycle::DisturbedUnicycle;
 use serde::{Deserialize, Serialize};
 
 use crate::cost::BaselineCost;
 use crate::noise::NoiseLevels;
-use crate::plant::Plant;
 use crate::reference::FigureEight;
 
-/// What can go wrong loading a scenario.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum ScenarioError {
-    /// The file could not be read.
-    #[error("cannot read scenario file `{path}`: {source}")]
-    Io {
-        /// The path.
-        path: String,
-        /// The cause.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The text is not a valid scenario (syntax, unknown or missing field, wrong type).
-    #[error("{origin}:{line}:{column}: {message}")]
-    Parse {
-        /// File name or `<string>`.
-        origin: String,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// RON's description (names the field where one is involved).
-        message: String,
-    },
-    /// A value is out of its domain.
-    #[error("invalid scenario: `{field}` {reason}")]
-    Invalid {
-        /// Dotted path of the field, e.g. `obstacles[1].radii[0]`.
-        field: String,
-        /// What is wrong.
-        reason: String,
-    },
+/// A value of a scenario out of its domain.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid scenario: `{field}` {reason}")]
+pub struct InvalidField {
+    /// Dotted path of the field, e.g. `obstacles[1].radii[0]`.
+    pub field: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// An [`InvalidField`] for `field`.
+pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> InvalidField {
+    InvalidField {
+        field: field.into(),
+        reason: reason.into(),
+    }
 }
 
 /// The figure-eight reference.
@@ -109,39 +91,6 @@ pub struct CostSpec {
     pub terminal_slack_weights: Vec<f64>,
 }
 
-/// The margin function of the tightened constraints `h + m(sigma) sqrt(b' Sigma b) <= zeta`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Margin {
-    /// `m(sigma) = sqrt(2 sigma)`: the paper's NLP, literally.
-    Paper,
-    /// `m(sigma) = sigma`: the ellipsoid `dx' Sigma^-1 dx <= sigma^2` of the paper's
-    /// probability claim.
-    Radius,
-}
-
-/// The feedback gain `K_k` of the covariance propagation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Feedback {
-    /// Time-varying discrete LQR along the reference, recomputed at every MPC call.
-    Lqr,
-    /// The same gain at every stage, row-major `2 x 3`.
-    Constant([f64; 6]),
-    /// `K = 0`: open-loop propagation.
-    Zero,
-}
-
-/// Options of the approximate robust NMPC.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RobustSpec {
-    /// Margin function.
-    pub margin: Margin,
-    /// `eps` of the smoothed root `sqrt(b' Sigma b + eps)`, positive.
-    pub sqrt_eps: f64,
-    /// Feedback gain.
-    pub feedback: Feedback,
-}
-
 /// The plant's disturbances `d1 ~ N(mean_d1, std_d1^2)`, `d2 ~ N(mean_d2, std_d2^2)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -158,294 +107,6 @@ pub struct NoiseSpec {
     pub mean_d2: f64,
 }
 
-/// How learned parameters are judged: frozen, without exploration, on plant seeds that
-/// no learning run uses, against the unlearned robust NMPC on the same disturbances
-/// (`docs/evaluation.md`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EvaluationSpec {
-    /// The first evaluation seed: the seeds are `first_seed, first_seed + 1, ...`.
-    pub first_seed: u64,
-    /// The number of evaluation seeds `K` (at least 2, for an interval).
-    pub seeds: usize,
-    /// Laps of every evaluation closed loop (default: the scenario's `laps`).
-    #[serde(default)]
-    pub laps: Option<usize>,
-    /// The yardstick: the robust NMPC with every `sigma_k` set to each of these values.
-    pub sweep_sigma: Vec<f64>,
-    /// The yardstick: the robust NMPC with `Lambda` scaled by each of these factors.
-    pub sweep_lambda_scale: Vec<f64>,
-}
-
-impl Default for EvaluationSpec {
-    /// Seeds 1 to 5; uniform `sigma` in `{0.5, 1, 1.5, 2, 3.5}`; `Lambda` scaled by
-    /// `{0.25, 0.5, 2}`.
-    fn default() -> Self {
-        Self {
-            first_seed: 1,
-            seeds: 5,
-            laps: None,
-            sweep_sigma: vec![0.5, 1.0, 1.5, 2.0, 3.5],
-            sweep_lambda_scale: vec![0.25, 0.5, 2.0],
-        }
-    }
-}
-
-/// The RL parameters `theta = {M, dbar, Lambda, sigma}` in structured form.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ThetaSpec {
-    /// `M` of `phi = Tr(d2l/dx2 M Sigma)`, 3x3 row-major.
-    pub m: [f64; 9],
-    /// `dbar_0..dbar_{N-1}`, one disturbance mean per stage.
-    pub dbar: Vec<[f64; 3]>,
-    /// `Lambda`, upper triangle `(11, 12, 13, 22, 23, 33)`; must be PSD.
-    pub lambda: [f64; 6],
-    /// `sigma_1..sigma_N`, non-negative.
-    pub sigma: Vec<f64>,
-}
-
-impl ThetaSpec {
-    /// Length of the canonical vector for horizon `n`: `9 + 3 n + 6 + n`.
-    pub fn canonical_len(horizon: usize) -> usize {
-        9 + 3 * horizon + 6 + horizon
-    }
-
-    /// The canonical flat vector.
-    pub fn to_canonical(&self) -> Vec<f64> {
-        let mut v = Vec::with_capacity(9 + 4 * self.sigma.len() + 6);
-        v.extend_from_slice(&self.m);
-        for d in &self.dbar {
-            v.extend_from_slice(d);
-        }
-        v.extend_from_slice(&self.lambda);
-        v.extend_from_slice(&self.sigma);
-        v
-    }
-
-    /// Rebuilds the structured form from a canonical vector for horizon `horizon`.
-    ///
-    /// # Errors
-    /// [`ScenarioError::Invalid`] if the length is not `canonical_len(horizon)`.
-    pub fn from_canonical(horizon: usize, v: &[f64]) -> Result<Self, ScenarioError> {
-        if v.len() != Self::canonical_len(horizon) {
-            return Err(invalid(
-                "theta",
-                format!(
-                    "has {} entries; horizon {horizon} needs {}",
-                    v.len(),
-                    Self::canonical_len(horizon)
-                ),
-            ));
-        }
-        let mut m = [0.0; 9];
-        m.copy_from_slice(&v[..9]);
-        let dbar = v[9..9 + 3 * horizon]
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
-            .collect();
-        let mut lambda = [0.0; 6];
-        lambda.copy_from_slice(&v[9 + 3 * horizon..15 + 3 * horizon]);
-        let sigma = v[15 + 3 * horizon..].to_vec();
-        Ok(Self {
-            m,
-            dbar,
-            lambda,
-            sigma,
-        })
-    }
-
-    /// Checks every entry's domain for horizon `horizon`: finite and at most
-    /// [`MAX_MAGNITUDE`] in magnitude, `dbar` and `sigma` of
-    /// the horizon's length, `Lambda` positive semidefinite (smallest eigenvalue at least
-    /// `-1e-12` times the largest magnitude), `sigma >= 0`. The one check of a theta,
-    /// wherever it enters (scenario, theta file, checkpoint).
-    ///
-    /// # Errors
-    /// [`ScenarioError::Invalid`] naming the first offending entry (`theta.sigma[3]`).
-    pub fn validate(&self, horizon: usize) -> Result<(), ScenarioError> {
-        at_most("theta.m", &self.m, MAX_MAGNITUDE)?;
-        length("theta.dbar", self.dbar.len(), horizon, "the horizon")?;
-        for (k, d) in self.dbar.iter().enumerate() {
-            at_most(&format!("theta.dbar[{k}]"), d, MAX_MAGNITUDE)?;
-        }
-        at_most("theta.lambda", &self.lambda, MAX_MAGNITUDE)?;
-        let eig = symmetric_eigenvalues(3, &self.lambda_matrix())
-            .ok_or_else(|| invalid("theta.lambda", "must be finite"))?;
-        let scale = eig.iter().fold(1.0_f64, |a, e| a.max(e.abs()));
-        if eig[0] < -1e-12 * scale {
-            return Err(invalid(
-                "theta.lambda",
-                format!(
-                    "must be positive semidefinite; its smallest eigenvalue is {:e}",
-                    eig[0]
-                ),
-            ));
-        }
-        length("theta.sigma", self.sigma.len(), horizon, "the horizon")?;
-        non_negative("theta.sigma", &self.sigma)?;
-        at_most("theta.sigma", &self.sigma, MAX_MAGNITUDE)?;
-        Ok(())
-    }
-
-    /// `Lambda` as a full row-major 3x3 matrix.
-    pub fn lambda_matrix(&self) -> [f64; 9] {
-        let l = &self.lambda;
-        [l[0], l[1], l[2], l[1], l[3], l[4], l[2], l[4], l[5]]
-    }
-}
-
-/// Which Hessian of `Q` the learner uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum HessianChoice {
-    /// The exact total second derivative, through `dz*/dtheta`.
-    Exact,
-    /// The paper's approximation `d2 L / d theta2` at the primal-dual solution.
-    Paper,
-}
-
-/// The learner of `rl-rnmpc learn` and of the study.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-pub enum LearningMethod {
-    /// Second-order LSTD Q-learning (the paper's method).
-    #[default]
-    Lstdq,
-    /// The deterministic policy gradient with compatible features and an LSTD critic.
-    Dpg,
-}
-
-impl LearningMethod {
-    /// Both, in the order of reports.
-    pub const ALL: [LearningMethod; 2] = [LearningMethod::Lstdq, LearningMethod::Dpg];
-
-    /// `lstdq` or `dpg`.
-    pub fn name(self) -> &'static str {
-        match self {
-            LearningMethod::Lstdq => "lstdq",
-            LearningMethod::Dpg => "dpg",
-        }
-    }
-}
-
-/// The value baseline of the LSTDQ learner (`learning.value_baseline`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum ValueBaseline {
-    /// None: `Q_theta` alone (the paper's).
-    #[default]
-    None,
-    /// A constant: the level of the cost-to-go.
-    Offset,
-    /// A constant, harmonics of the lap's phase and the tracking error to second order.
-    Features,
-}
-
-/// Groups of `theta` that a learner treats as one parameter.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ParameterTies {
-    /// `M_ab = M_ba` (only `M`'s symmetric part enters the cost).
-    #[serde(default)]
-    pub symmetric_m: bool,
-    /// One `dbar` for every stage.
-    #[serde(default)]
-    pub shared_dbar: bool,
-    /// One `sigma` for every stage.
-    #[serde(default)]
-    pub shared_sigma: bool,
-}
-
-/// The policy-gradient learner's settings (`learning.method: Dpg`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DpgSpec {
-    /// Transitions per update.
-    pub batch_size: usize,
-    /// Step size `alpha` of the natural-gradient step `-alpha w` at the first update.
-    pub step_size: f64,
-    /// `alpha` is multiplied by this after every update.
-    pub step_size_decay: f64,
-    /// Standard deviations of the Gaussian exploration on `(v, omega)`.
-    pub exploration_std: [f64; 2],
-    /// The exploration is multiplied by this after every update.
-    pub exploration_decay: f64,
-    /// The ridge on the critic's `w`, relative to its largest diagonal entry (the
-    /// damping of the natural gradient).
-    pub damping: f64,
-    /// Trust region: the root mean square change of the action that a step predicts,
-    /// in the damped metric (`None`: no limit).
-    pub max_policy_change: Option<f64>,
-    /// `lambda` of the critic's LSTD(lambda), in `[0, 1]`.
-    pub trace_decay: f64,
-    /// Weight of earlier batches in the critic, in `[0, 1)`.
-    pub critic_memory: f64,
-    /// Harmonics of the lap's phase in the critic's value features.
-    pub harmonics: usize,
-    /// Groups of `theta` learned as one parameter.
-    pub ties: ParameterTies,
-    /// Shrink each step by the evidence for it (Hotelling's statistic of the critic's
-    /// `w`, positive-part James-Stein; `rl_lstdq::DpgSettings::shrinkage`).
-    #[serde(default)]
-    pub shrinkage: bool,
-}
-
-impl Default for DpgSpec {
-    /// The settings of `docs/learning.md`: batches of 2000, twice the spec's
-    /// exploration, damping `1e-2`, a policy change of at most `0.01` per update,
-    /// `lambda = 0.5`, `M` symmetric and one `dbar` for all stages.
-    fn default() -> Self {
-        Self {
-            batch_size: 2000,
-            step_size: 1.0,
-            step_size_decay: 1.0,
-            exploration_std: [0.1, 0.2],
-            exploration_decay: 1.0,
-            damping: 1e-2,
-            max_policy_change: Some(0.01),
-            trace_decay: 0.5,
-            critic_memory: 0.0,
-            harmonics: 8,
-            ties: ParameterTies {
-                symmetric_m: true,
-                shared_dbar: true,
-                shared_sigma: false,
-            },
-            shrinkage: false,
-        }
-    }
-}
-
-/// Learning settings: second-order LSTDQ (the paper's) and the policy gradient.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LearningSpec {
-    /// The learner (default `Lstdq`).
-    #[serde(default)]
-    pub method: LearningMethod,
-    /// Transitions in a run (the paper: 8000 = 25 laps).
-    pub transitions: usize,
-    /// Transitions per update (the paper: 100).
-    pub batch_size: usize,
-    /// Step size `alpha` of `F = -alpha A^-1 b`.
-    pub step_size: f64,
-    /// The paper's `alpha`, kept for reference.
-    pub paper_step_size: f64,
-    /// Standard deviations of the Gaussian exploration on `(v, omega)`.
-    pub exploration_std: [f64; 2],
-    /// Hessian of `Q` used in `A`.
-    pub hessian: HessianChoice,
-    /// Trust region of the update: the step `F` is scaled down to this Euclidean norm
-    /// when it is longer (`None`, the default when the field is absent: no limit).
-    #[serde(default)]
-    pub max_step_norm: Option<f64>,
-    /// LSTDQ with a value baseline `c' chi(s)` added to `Q` and `V` (weights solved
-    /// exactly at every update, `rl_lstdq::WithBaseline`): default `None`, the paper's.
-    #[serde(default)]
-    pub value_baseline: ValueBaseline,
-    /// The policy-gradient learner (default: [`DpgSpec::default`]).
-    #[serde(default)]
-    pub dpg: DpgSpec,
-}
-
 /// Seeds of every random draw.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -454,51 +115,11 @@ pub struct Seeds {
     pub base: u64,
 }
 
-/// The whole study.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Scenario {
-    /// Free-form name.
-    pub name: String,
-    /// Sampling time `Ts` [s], positive.
-    pub sampling_time: f64,
-    /// MPC horizon `N`, positive.
-    pub horizon: usize,
-    /// Laps of a closed-loop run.
-    pub laps: usize,
-    /// Initial state `(px, py, psi)`.
-    pub initial_state: [f64; 3],
-    /// The reference path.
-    pub reference: ReferenceSpec,
-    /// The obstacles.
-    pub obstacles: Vec<ObstacleSpec>,
-    /// Hard input bounds (not tightened).
-    pub input_bounds: InputBounds,
-    /// Costs.
-    pub cost: CostSpec,
-    /// Robust MPC options.
-    pub robust: RobustSpec,
-    /// Plant noise.
-    pub noise: NoiseSpec,
-    /// Initial RL parameters.
-    pub theta: ThetaSpec,
-    /// Learning settings.
-    pub learning: LearningSpec,
-    /// Seeds.
-    pub seeds: Seeds,
-    /// The held-out evaluation of learned parameters (default: [`EvaluationSpec::default`]).
-    #[serde(default)]
-    pub evaluation: EvaluationSpec,
-}
-
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    }
-}
-
-fn finite(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
+/// Each value finite.
+///
+/// # Errors
+/// [`InvalidField`] naming the first offending entry (`field[i]` for a sequence).
+pub fn finite(field: &str, values: &[f64]) -> Result<(), InvalidField> {
     for (i, v) in values.iter().enumerate() {
         if !v.is_finite() {
             let name = if values.len() == 1 {
@@ -512,7 +133,11 @@ fn finite(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn positive(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
+/// Each value finite and positive.
+///
+/// # Errors
+/// [`InvalidField`] naming the first offending entry.
+pub fn positive(field: &str, values: &[f64]) -> Result<(), InvalidField> {
     finite(field, values)?;
     for (i, v) in values.iter().enumerate() {
         if *v <= 0.0 {
@@ -527,7 +152,11 @@ fn positive(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn non_negative(field: &str, values: &[f64]) -> Result<(), ScenarioError> {
+/// Each value finite and non-negative.
+///
+/// # Errors
+/// [`InvalidField`] naming the first offending entry.
+pub fn non_negative(field: &str, values: &[f64]) -> Result<(), InvalidField> {
     finite(field, values)?;
     for (i, v) in values.iter().enumerate() {
         if *v < 0.0 {
@@ -566,17 +195,11 @@ pub const MIN_OBSTACLE_RADIUS: f64 = 1e-6;
 /// straight line).
 pub const MIN_LAP_STEPS: usize = 5;
 
-/// The longest MPC horizon (stages).
-pub const MAX_HORIZON: usize = 1000;
-
-/// The most held-out seeds of an evaluation (each is a closed loop per candidate).
-pub const MAX_EVALUATION_SEEDS: usize = 10_000;
-
-/// The most phase harmonics of the policy gradient's value features.
-pub const MAX_HARMONICS: usize = 64;
-
 /// Each value at most `max` in magnitude (and finite).
-fn at_most(field: &str, values: &[f64], max: f64) -> Result<(), ScenarioError> {
+///
+/// # Errors
+/// [`InvalidField`] naming the first offending entry.
+pub fn at_most(field: &str, values: &[f64], max: f64) -> Result<(), InvalidField> {
     finite(field, values)?;
     for (i, v) in values.iter().enumerate() {
         if v.abs() > max {
@@ -594,7 +217,11 @@ fn at_most(field: &str, values: &[f64], max: f64) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn length(field: &str, len: usize, want: usize, why: &str) -> Result<(), ScenarioError> {
+/// A sequence of `want` entries (`why` says what asks for that many).
+///
+/// # Errors
+/// [`InvalidField`] naming `field`.
+pub fn length(field: &str, len: usize, want: usize, why: &str) -> Result<(), InvalidField> {
     if len == want {
         Ok(())
     } else {
@@ -605,149 +232,124 @@ fn length(field: &str, len: usize, want: usize, why: &str) -> Result<(), Scenari
     }
 }
 
-impl Scenario {
-    /// The shipped scenario's text (`scenarios/wmr_paper.ron`), compiled in.
-    pub const PAPER_RON: &'static str = include_str!("../scenarios/wmr_paper.ron");
+/// Checks the sampling time: positive and in [`SAMPLING_TIME_RANGE`].
+///
+/// # Errors
+/// [`InvalidField`] naming `sampling_time`.
+pub fn validate_sampling_time(sampling_time: f64) -> Result<(), InvalidField> {
+    positive("sampling_time", &[sampling_time])?;
+    let [ts_min, ts_max] = SAMPLING_TIME_RANGE;
+    if !(ts_min..=ts_max).contains(&sampling_time) {
+        return Err(invalid(
+            "sampling_time",
+            format!("must be in [{ts_min:e}, {ts_max:e}] s, got {sampling_time:e}"),
+        ));
+    }
+    Ok(())
+}
 
-    /// The shipped scenario, parsed and validated.
+impl ReferenceSpec {
+    /// Checks the centre and the amplitudes (finite, within [`MAX_MAGNITUDE`], positive
+    /// amplitudes) and a lap of at least [`MIN_LAP_STEPS`] samples.
     ///
     /// # Errors
-    /// Only if the shipped file is broken (a test guards against that).
-    pub fn paper() -> Result<Self, ScenarioError> {
-        Self::from_ron_str(Self::PAPER_RON, "scenarios/wmr_paper.ron")
-    }
-
-    /// Parses and validates a scenario; `origin` names the text in error messages.
-    ///
-    /// # Errors
-    /// [`ScenarioError::Parse`] with line and column, or [`ScenarioError::Invalid`].
-    pub fn from_ron_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        // Editors may start a UTF-8 file with a byte-order mark (line ends, LF or CRLF,
-        // are whitespace to the parser).
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let scenario: Scenario = ron::from_str(text).map_err(|e| ScenarioError::Parse {
-            origin: origin.to_string(),
-            line: e.span.start.line,
-            column: e.span.start.col,
-            message: e.code.to_string(),
-        })?;
-        scenario.validate()?;
-        Ok(scenario)
-    }
-
-    /// Reads, parses and validates a scenario file.
-    ///
-    /// # Errors
-    /// [`ScenarioError::Io`], [`ScenarioError::Parse`] or [`ScenarioError::Invalid`].
-    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_ron_str(&text, &path.display().to_string())
-    }
-
-    /// The scenario as pretty RON.
-    pub fn to_ron_string(&self) -> String {
-        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
-            .expect("a scenario always serialises")
-    }
-
-    /// Checks every value's domain.
-    ///
-    /// # Errors
-    /// [`ScenarioError::Invalid`] naming the first offending field.
-    pub fn validate(&self) -> Result<(), ScenarioError> {
-        positive("sampling_time", &[self.sampling_time])?;
-        let [ts_min, ts_max] = SAMPLING_TIME_RANGE;
-        if !(ts_min..=ts_max).contains(&self.sampling_time) {
-            return Err(invalid(
-                "sampling_time",
-                format!(
-                    "must be in [{ts_min:e}, {ts_max:e}] s, got {:e}",
-                    self.sampling_time
-                ),
-            ));
-        }
-        if self.horizon == 0 || self.horizon > MAX_HORIZON {
-            return Err(invalid(
-                "horizon",
-                format!("must be between 1 and {MAX_HORIZON}, got {}", self.horizon),
-            ));
-        }
-        if self.laps == 0 {
-            return Err(invalid("laps", "must be at least 1"));
-        }
-        at_most("initial_state", &self.initial_state, MAX_MAGNITUDE)?;
-
-        let r = &self.reference;
-        at_most("reference.center", &r.center, MAX_MAGNITUDE)?;
-        positive("reference.amplitude", &r.amplitude)?;
-        at_most("reference.amplitude", &r.amplitude, MAX_MAGNITUDE)?;
-        if r.lap_steps < MIN_LAP_STEPS {
+    /// [`InvalidField`] naming the first offending field (`reference.amplitude[1]`).
+    pub fn validate(&self) -> Result<(), InvalidField> {
+        at_most("reference.center", &self.center, MAX_MAGNITUDE)?;
+        positive("reference.amplitude", &self.amplitude)?;
+        at_most("reference.amplitude", &self.amplitude, MAX_MAGNITUDE)?;
+        if self.lap_steps < MIN_LAP_STEPS {
             return Err(invalid(
                 "reference.lap_steps",
                 format!(
                     "must be at least {MIN_LAP_STEPS} (the path turns twice a lap), got {}",
-                    r.lap_steps
+                    self.lap_steps
                 ),
             ));
         }
-        let max = crate::closed_loop::MAX_RUN_STEPS;
-        if self.laps.checked_mul(r.lap_steps).is_none_or(|n| n > max) {
-            return Err(invalid(
-                "laps",
-                format!(
-                    "{} laps of {} steps exceed the {max} steps a run may have",
-                    self.laps, r.lap_steps
-                ),
-            ));
-        }
-        if self.learning.transitions > max {
-            return Err(invalid(
-                "learning.transitions",
-                format!(
-                    "{} exceeds the {max} steps a run may have",
-                    self.learning.transitions
-                ),
-            ));
-        }
+        Ok(())
+    }
 
-        if self.obstacles.is_empty() {
-            return Err(invalid("obstacles", "must hold at least one obstacle"));
+    /// The reference path sampled every `sampling_time` seconds.
+    pub fn figure_eight(&self, sampling_time: f64) -> FigureEight {
+        FigureEight {
+            center: self.center,
+            amplitude: self.amplitude,
+            lap_steps: self.lap_steps,
+            sampling_time,
         }
-        for (j, ob) in self.obstacles.iter().enumerate() {
-            at_most(&format!("obstacles[{j}].center"), &ob.center, MAX_MAGNITUDE)?;
-            positive(&format!("obstacles[{j}].radii"), &ob.radii)?;
-            at_most(&format!("obstacles[{j}].radii"), &ob.radii, MAX_MAGNITUDE)?;
-            for (i, r) in ob.radii.iter().enumerate() {
-                if *r < MIN_OBSTACLE_RADIUS {
-                    return Err(invalid(
-                        format!("obstacles[{j}].radii[{i}]"),
-                        format!("must be at least {MIN_OBSTACLE_RADIUS:e} m, got {r:e}"),
-                    ));
-                }
+    }
+}
+
+/// Checks the obstacles: at least one, each centre within [`MAX_MAGNITUDE`], each radius
+/// positive, at least [`MIN_OBSTACLE_RADIUS`] and within [`MAX_MAGNITUDE`].
+///
+/// # Errors
+/// [`InvalidField`] naming the first offending field (`obstacles[1].radii[0]`).
+pub fn validate_obstacles(obstacles: &[ObstacleSpec]) -> Result<(), InvalidField> {
+    if obstacles.is_empty() {
+        return Err(invalid("obstacles", "must hold at least one obstacle"));
+    }
+    for (j, ob) in obstacles.iter().enumerate() {
+        at_most(&format!("obstacles[{j}].center"), &ob.center, MAX_MAGNITUDE)?;
+        positive(&format!("obstacles[{j}].radii"), &ob.radii)?;
+        at_most(&format!("obstacles[{j}].radii"), &ob.radii, MAX_MAGNITUDE)?;
+        for (i, r) in ob.radii.iter().enumerate() {
+            if *r < MIN_OBSTACLE_RADIUS {
+                return Err(invalid(
+                    format!("obstacles[{j}].radii[{i}]"),
+                    format!("must be at least {MIN_OBSTACLE_RADIUS:e} m, got {r:e}"),
+                ));
             }
         }
-        let nh = self.obstacles.len();
+    }
+    Ok(())
+}
 
-        let b = &self.input_bounds;
-        at_most("input_bounds.lower", &b.lower, MAX_MAGNITUDE)?;
-        at_most("input_bounds.upper", &b.upper, MAX_MAGNITUDE)?;
+/// The obstacle constraints `h_j(s) <= 0` of `obstacles`.
+pub fn obstacles(obstacles: &[ObstacleSpec]) -> EllipticObstacles {
+    EllipticObstacles {
+        obstacles: obstacles
+            .iter()
+            .map(|o| EllipticObstacle {
+                center: o.center,
+                radii: o.radii,
+            })
+            .collect(),
+    }
+}
+
+impl InputBounds {
+    /// Checks both bounds (finite, within [`MAX_MAGNITUDE`]) and `lower <= upper`.
+    ///
+    /// # Errors
+    /// [`InvalidField`] naming the first offending field (`input_bounds.lower[0]`).
+    pub fn validate(&self) -> Result<(), InvalidField> {
+        at_most("input_bounds.lower", &self.lower, MAX_MAGNITUDE)?;
+        at_most("input_bounds.upper", &self.upper, MAX_MAGNITUDE)?;
         for i in 0..2 {
-            if b.lower[i] > b.upper[i] {
+            if self.lower[i] > self.upper[i] {
                 return Err(invalid(
                     format!("input_bounds.lower[{i}]"),
                     format!(
                         "exceeds input_bounds.upper[{i}] ({} > {})",
-                        b.lower[i], b.upper[i]
+                        self.lower[i], self.upper[i]
                     ),
                 ));
             }
         }
+        Ok(())
+    }
+}
 
-        let c = &self.cost;
+impl CostSpec {
+    /// Checks the weights (non-negative, at most [`MAX_WEIGHT`]; the per-obstacle ones
+    /// `obstacles` long) and the discount (in `(0, 1]`).
+    ///
+    /// # Errors
+    /// [`InvalidField`] naming the first offending field (`cost.slack_weights[1]`).
+    pub fn validate(&self, obstacles: usize) -> Result<(), InvalidField> {
+        let c = self;
         non_negative("cost.state_weights", &c.state_weights)?;
         at_most("cost.state_weights", &c.state_weights, MAX_WEIGHT)?;
         non_negative("cost.input_weights", &c.input_weights)?;
@@ -761,254 +363,66 @@ impl Scenario {
                 format!("must be in (0, 1], got {}", c.discount),
             ));
         }
-        length(
-            "cost.violation_weights",
-            c.violation_weights.len(),
-            nh,
-            "one per obstacle",
-        )?;
-        non_negative("cost.violation_weights", &c.violation_weights)?;
-        at_most("cost.violation_weights", &c.violation_weights, MAX_WEIGHT)?;
-        length(
-            "cost.slack_weights",
-            c.slack_weights.len(),
-            nh,
-            "one per obstacle",
-        )?;
-        non_negative("cost.slack_weights", &c.slack_weights)?;
-        at_most("cost.slack_weights", &c.slack_weights, MAX_WEIGHT)?;
-        length(
-            "cost.terminal_slack_weights",
-            c.terminal_slack_weights.len(),
-            nh,
-            "one per obstacle",
-        )?;
-        non_negative("cost.terminal_slack_weights", &c.terminal_slack_weights)?;
-        at_most(
-            "cost.terminal_slack_weights",
-            &c.terminal_slack_weights,
-            MAX_WEIGHT,
-        )?;
-
-        positive("robust.sqrt_eps", &[self.robust.sqrt_eps])?;
-        at_most("robust.sqrt_eps", &[self.robust.sqrt_eps], MAX_MAGNITUDE)?;
-        if let Feedback::Constant(k) = &self.robust.feedback {
-            at_most("robust.feedback.Constant", k, MAX_MAGNITUDE)?;
+        for (field, weights) in [
+            ("cost.violation_weights", &c.violation_weights),
+            ("cost.slack_weights", &c.slack_weights),
+            ("cost.terminal_slack_weights", &c.terminal_slack_weights),
+        ] {
+            length(field, weights.len(), obstacles, "one per obstacle")?;
+            non_negative(field, weights)?;
+            at_most(field, weights, MAX_WEIGHT)?;
         }
-
-        non_negative("noise.std_d1", &[self.noise.std_d1])?;
-        non_negative("noise.std_d2", &[self.noise.std_d2])?;
-        at_most("noise.std_d1", &[self.noise.std_d1], MAX_MAGNITUDE)?;
-        at_most("noise.std_d2", &[self.noise.std_d2], MAX_MAGNITUDE)?;
-        at_most("noise.mean_d1", &[self.noise.mean_d1], MAX_MAGNITUDE)?;
-        at_most("noise.mean_d2", &[self.noise.mean_d2], MAX_MAGNITUDE)?;
-
-        self.theta.validate(self.horizon)?;
-
-        let l = &self.learning;
-        if l.batch_size == 0 {
-            return Err(invalid("learning.batch_size", "must be at least 1"));
-        }
-        positive("learning.step_size", &[l.step_size])?;
-        positive("learning.paper_step_size", &[l.paper_step_size])?;
-        at_most("learning.step_size", &[l.step_size], MAX_MAGNITUDE)?;
-        at_most(
-            "learning.paper_step_size",
-            &[l.paper_step_size],
-            MAX_MAGNITUDE,
-        )?;
-        if let Some(r) = l.max_step_norm {
-            positive("learning.max_step_norm", &[r])?;
-            at_most("learning.max_step_norm", &[r], MAX_MAGNITUDE)?;
-        }
-        non_negative("learning.exploration_std", &l.exploration_std)?;
-        at_most(
-            "learning.exploration_std",
-            &l.exploration_std,
-            MAX_MAGNITUDE,
-        )?;
-        let g = &l.dpg;
-        if g.batch_size == 0 {
-            return Err(invalid("learning.dpg.batch_size", "must be at least 1"));
-        }
-        positive("learning.dpg.step_size", &[g.step_size])?;
-        at_most("learning.dpg.step_size", &[g.step_size], MAX_MAGNITUDE)?;
-        positive("learning.dpg.step_size_decay", &[g.step_size_decay])?;
-        at_most(
-            "learning.dpg.step_size_decay",
-            &[g.step_size_decay],
-            MAX_MAGNITUDE,
-        )?;
-        non_negative("learning.dpg.exploration_std", &g.exploration_std)?;
-        at_most(
-            "learning.dpg.exploration_std",
-            &g.exploration_std,
-            MAX_MAGNITUDE,
-        )?;
-        positive("learning.dpg.exploration_decay", &[g.exploration_decay])?;
-        at_most(
-            "learning.dpg.exploration_decay",
-            &[g.exploration_decay],
-            MAX_MAGNITUDE,
-        )?;
-        non_negative("learning.dpg.damping", &[g.damping])?;
-        at_most("learning.dpg.damping", &[g.damping], MAX_WEIGHT)?;
-        if let Some(r) = g.max_policy_change {
-            positive("learning.dpg.max_policy_change", &[r])?;
-            at_most("learning.dpg.max_policy_change", &[r], MAX_MAGNITUDE)?;
-        }
-        non_negative("learning.dpg.trace_decay", &[g.trace_decay])?;
-        if g.trace_decay > 1.0 {
-            return Err(invalid(
-                "learning.dpg.trace_decay",
-                format!("must be in [0, 1], got {}", g.trace_decay),
-            ));
-        }
-        let most = MAX_HARMONICS.min((r.lap_steps - 1) / 2);
-        if g.harmonics > most {
-            return Err(invalid(
-                "learning.dpg.harmonics",
-                format!(
-                    "must be at most {most} (at most {MAX_HARMONICS}, and below half the \
-                     lap's {} samples), got {}",
-                    r.lap_steps, g.harmonics
-                ),
-            ));
-        }
-        non_negative("learning.dpg.critic_memory", &[g.critic_memory])?;
-        if g.critic_memory >= 1.0 {
-            return Err(invalid(
-                "learning.dpg.critic_memory",
-                format!("must be in [0, 1), got {}", g.critic_memory),
-            ));
-        }
-
-        let e = &self.evaluation;
-        if e.seeds < 2 {
-            return Err(invalid(
-                "evaluation.seeds",
-                format!(
-                    "must be at least 2 (a confidence interval needs two pairs), got {}",
-                    e.seeds
-                ),
-            ));
-        }
-        if e.first_seed.checked_add(e.seeds as u64 - 1).is_none() {
-            return Err(invalid(
-                "evaluation.first_seed",
-                "leaves no room for the seeds after it (u64 overflow)",
-            ));
-        }
-        if e.seeds > MAX_EVALUATION_SEEDS {
-            return Err(invalid(
-                "evaluation.seeds",
-                format!("must be at most {MAX_EVALUATION_SEEDS}, got {}", e.seeds),
-            ));
-        }
-        if e.laps == Some(0) {
-            return Err(invalid("evaluation.laps", "must be at least 1"));
-        }
-        if let Some(laps) = e.laps
-            && laps.checked_mul(r.lap_steps).is_none_or(|n| n > max)
-        {
-            return Err(invalid(
-                "evaluation.laps",
-                format!(
-                    "{laps} laps of {} steps exceed the {max} steps a run may have",
-                    r.lap_steps
-                ),
-            ));
-        }
-        non_negative("evaluation.sweep_sigma", &e.sweep_sigma)?;
-        at_most("evaluation.sweep_sigma", &e.sweep_sigma, MAX_MAGNITUDE)?;
-        non_negative("evaluation.sweep_lambda_scale", &e.sweep_lambda_scale)?;
-        at_most(
-            "evaluation.sweep_lambda_scale",
-            &e.sweep_lambda_scale,
-            MAX_MAGNITUDE,
-        )?;
         Ok(())
-    }
-
-    /// The evaluation seeds `first_seed, .., first_seed + seeds - 1`.
-    pub fn evaluation_seeds(&self) -> Vec<u64> {
-        let e = &self.evaluation;
-        (0..e.seeds as u64)
-            .map(|i| e.first_seed.wrapping_add(i))
-            .collect()
-    }
-
-    /// The reference path.
-    pub fn figure_eight(&self) -> FigureEight {
-        FigureEight {
-            center: self.reference.center,
-            amplitude: self.reference.amplitude,
-            lap_steps: self.reference.lap_steps,
-            sampling_time: self.sampling_time,
-        }
-    }
-
-    /// The MPC model `f(x, u, d)`.
-    pub fn model(&self) -> DisturbedUnicycle {
-        DisturbedUnicycle::new(self.sampling_time)
-    }
-
-    /// The obstacle constraints.
-    pub fn obstacles(&self) -> EllipticObstacles {
-        EllipticObstacles {
-            obstacles: self
-                .obstacles
-                .iter()
-                .map(|o| EllipticObstacle {
-                    center: o.center,
-                    radii: o.radii,
-                })
-                .collect(),
-        }
     }
 
     /// The stage cost `l`.
     pub fn tracking_cost(&self) -> QuadraticTracking {
         QuadraticTracking {
-            state_weights: self.cost.state_weights.to_vec(),
-            input_weights: self.cost.input_weights.to_vec(),
+            state_weights: self.state_weights.to_vec(),
+            input_weights: self.input_weights.to_vec(),
         }
     }
 
     /// The terminal cost `T`.
     pub fn terminal_cost(&self) -> QuadraticTerminal {
         QuadraticTerminal {
-            weights: self.cost.terminal_weights.to_vec(),
+            weights: self.terminal_weights.to_vec(),
         }
     }
 
-    /// The RL baseline cost `L`.
-    pub fn baseline_cost(&self) -> BaselineCost {
+    /// The RL baseline cost `L` among `obstacles`.
+    pub fn baseline_cost(&self, obstacles: EllipticObstacles) -> BaselineCost {
         BaselineCost {
             tracking: self.tracking_cost(),
-            obstacles: self.obstacles(),
-            violation_weights: self.cost.violation_weights.clone(),
+            obstacles,
+            violation_weights: self.violation_weights.clone(),
         }
+    }
+}
+
+impl NoiseSpec {
+    /// Checks the standard deviations (non-negative) and the means, all within
+    /// [`MAX_MAGNITUDE`].
+    ///
+    /// # Errors
+    /// [`InvalidField`] naming the first offending field (`noise.std_d1`).
+    pub fn validate(&self) -> Result<(), InvalidField> {
+        non_negative("noise.std_d1", &[self.std_d1])?;
+        non_negative("noise.std_d2", &[self.std_d2])?;
+        at_most("noise.std_d1", &[self.std_d1], MAX_MAGNITUDE)?;
+        at_most("noise.std_d2", &[self.std_d2], MAX_MAGNITUDE)?;
+        at_most("noise.mean_d1", &[self.mean_d1], MAX_MAGNITUDE)?;
+        at_most("noise.mean_d2", &[self.mean_d2], MAX_MAGNITUDE)?;
+        Ok(())
     }
 
     /// The plant's noise levels.
-    pub fn noise_levels(&self) -> NoiseLevels {
+    pub fn levels(&self) -> NoiseLevels {
         NoiseLevels {
-            std_d1: self.noise.std_d1,
-            std_d2: self.noise.std_d2,
-            mean_d1: self.noise.mean_d1,
-            mean_d2: self.noise.mean_d2,
+            std_d1: self.std_d1,
+            std_d2: self.std_d2,
+            mean_d1: self.mean_d1,
+            mean_d2: self.mean_d2,
         }
-    }
-
-    /// The real plant, seeded by `seeds.base`.
-    pub fn plant(&self) -> Plant {
-        Plant::new(self.sampling_time, self.noise_levels(), self.seeds.base)
-    }
-
-    /// Steps of a closed-loop run: `laps * lap_steps` (saturating; [`Scenario::validate`]
-    /// keeps it at most [`crate::closed_loop::MAX_RUN_STEPS`]).
-    pub fn total_steps(&self) -> usize {
-        self.laps.saturating_mul(self.reference.lap_steps)
     }
 }

@@ -1,17 +1,19 @@
 //! The plant driven by the hand-written tracking law.
 
-use wmr_sim::Scenario;
+mod common;
+
+use common::Robot;
 use wmr_sim::closed_loop::run;
 use wmr_sim::controller::KanayamaController;
 
 #[test]
 fn without_noise_the_tracking_law_follows_the_figure_eight() {
-    let mut s = Scenario::paper().unwrap();
+    let mut s = Robot::paper();
     s.noise.std_d1 = 0.0;
     s.noise.std_d2 = 0.0;
     let reference = s.figure_eight();
     let ctrl = KanayamaController::new(s.input_bounds.lower, s.input_bounds.upper);
-    let out = run(&s, 640, |k, x| {
+    let out = run(&s.track(), 640, |k, x| {
         ctrl.control(x, &reference.state(k), &reference.input(k))
     });
     assert_eq!(out.laps.len(), 2);
@@ -26,13 +28,13 @@ fn without_noise_the_tracking_law_follows_the_figure_eight() {
 
 #[test]
 fn with_noise_runs_are_reproducible_and_inputs_stay_in_bounds() {
-    let s = Scenario::paper().unwrap();
+    let s = Robot::paper();
     let reference = s.figure_eight();
     let ctrl = KanayamaController::new(s.input_bounds.lower, s.input_bounds.upper);
-    let a = run(&s, 320, |k, x| {
+    let a = run(&s.track(), 320, |k, x| {
         ctrl.control(x, &reference.state(k), &reference.input(k))
     });
-    let b = run(&s, 320, |k, x| {
+    let b = run(&s.track(), 320, |k, x| {
         ctrl.control(x, &reference.state(k), &reference.input(k))
     });
     assert_eq!(a, b);
@@ -40,7 +42,7 @@ fn with_noise_runs_are_reproducible_and_inputs_stay_in_bounds() {
         assert!((0.0..=1.0).contains(&r.input[0]) && (-1.0..=1.0).contains(&r.input[1]));
     }
     // Common random numbers: the disturbance sequence does not depend on the controller.
-    let c = run(&s, 320, |_, _| [0.3, 0.0]);
+    let c = run(&s.track(), 320, |_, _| [0.3, 0.0]);
     let da: Vec<_> = a.steps.iter().map(|r| r.disturbance).collect();
     let dc: Vec<_> = c.steps.iter().map(|r| r.disturbance).collect();
     assert_eq!(da, dc);

@@ -1,11 +1,13 @@
 //! The baseline cost and the lap bookkeeping.
 
-use wmr_sim::Scenario;
+mod common;
+
+use common::Robot;
 use wmr_sim::laps::LapRecorder;
 
 #[test]
 fn baseline_cost_adds_weighted_violations_only_inside_obstacles() {
-    let s = Scenario::paper().unwrap();
+    let s = Robot::paper();
     let l = s.baseline_cost();
     let (x_ref, u_ref) = ([0.0, 0.0, 0.0], [0.0, 0.0]);
     // Far from every obstacle: the tracking cost only.

@@ -1,6 +1,8 @@
 //! The plant's disturbances: statistics, determinism per seed, common random numbers.
 
-use wmr_sim::Scenario;
+mod common;
+
+use common::Robot;
 use wmr_sim::noise::{DisturbanceStream, GaussianStream, NoiseLevels};
 
 const LEVELS: NoiseLevels = NoiseLevels {
@@ -45,7 +47,7 @@ fn statistics_over_1e5_draws_match_the_spec() {
 }
 
 fn trajectory(seed: u64) -> Vec<[f64; 3]> {
-    let mut scenario = Scenario::paper().unwrap();
+    let mut scenario = Robot::paper();
     scenario.seeds.base = seed;
     let mut plant = scenario.plant();
     let mut x = scenario.initial_state;
@@ -89,7 +91,7 @@ fn the_first_draws_of_a_seed_are_pinned() {
 
 #[test]
 fn the_plant_shares_d2_between_turn_rate_and_heading() {
-    let scenario = Scenario::paper().unwrap();
+    let scenario = Robot::paper();
     let plant = scenario.plant();
     let x = [0.0, 0.0, 0.0];
     let u = [0.5, 0.2];
@@ -124,7 +126,7 @@ fn a_stream_moved_to_a_word_position_continues_bit_for_bit() {
             );
         }
     }
-    let s = Scenario::paper().unwrap();
+    let s = Robot::paper();
     let (mut a, mut b) = (s.plant(), s.plant());
     let x = s.initial_state;
     for _ in 0..5 {

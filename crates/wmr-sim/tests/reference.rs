@@ -1,12 +1,14 @@
 //! The figure-eight reference: closure, continuous heading, analytic derivatives.
 
+mod common;
+
+use common::Robot;
 use std::f64::consts::PI;
 
-use wmr_sim::Scenario;
 use wmr_sim::reference::FigureEight;
 
 fn reference() -> FigureEight {
-    Scenario::paper().unwrap().figure_eight()
+    Robot::paper().figure_eight()
 }
 
 #[test]

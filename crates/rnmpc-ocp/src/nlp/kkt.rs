@@ -340,6 +340,93 @@ impl KktMatrix<Ldlt> {
     }
 }
 
+/// The sparse symmetric indefinite `L D L^T` of the iteration, with pivot pairs, for a
+/// matrix of a pattern of one's own: the final KKT system of the sensitivities
+/// (`rnmpc-sens`) factorises its equilibrated copy of the solver's final matrix with it.
+///
+/// The pattern is the lower triangle in compressed sparse columns (rows sorted, every
+/// diagonal entry present); rows `n_primal..dim` are constraint rows. Each pivot pair
+/// `(j, i)` (`j < n_primal <= i`, an entry `(i, j)` in the pattern) is eliminated as one
+/// node and pivoted as two 1x1 or one 2x2 block by Bunch and Kaufman's test (module
+/// docs of the backend). The symbolic analysis (a constrained AMD order, the pattern of
+/// `L`) is done once by [`PivotPairLdlt::analyse`]; [`PivotPairLdlt::factor`] then
+/// factorises the values written into [`PivotPairLdlt::values_mut`] without allocating.
+pub struct PivotPairLdlt {
+    matrix: KktMatrix<Ldlt>,
+}
+
+impl std::fmt::Debug for PivotPairLdlt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.matrix.fmt(f)
+    }
+}
+
+impl PivotPairLdlt {
+    /// The symbolic analysis of the pattern with the pivot pairs `pivot_pairs`.
+    ///
+    /// # Errors
+    /// [`SolverError::SymbolicFactorization`] when a diagonal entry is missing, a pair is
+    /// invalid (not a primal node and a constraint node joined by an entry, or a node in
+    /// two pairs) or the ordering fails.
+    pub fn analyse(
+        dim: usize,
+        n_primal: usize,
+        col_ptr: &[usize],
+        row_idx: &[usize],
+        pivot_pairs: &[(usize, usize)],
+    ) -> Result<Self, SolverError> {
+        if col_ptr.len() != dim + 1
+            || col_ptr.windows(2).any(|w| w[0] > w[1])
+            || col_ptr[dim] != row_idx.len()
+            || row_idx.iter().any(|&r| r >= dim)
+        {
+            return Err(SolverError::SymbolicFactorization(
+                "the pattern is not a compressed sparse column matrix of its dimension".into(),
+            ));
+        }
+        Ok(Self {
+            matrix: KktMatrix::from_pattern(
+                dim,
+                n_primal,
+                col_ptr.to_vec(),
+                row_idx.to_vec(),
+                pivot_pairs,
+            )?,
+        })
+    }
+
+    /// The values of the pattern's entries (in its order), to be written before
+    /// [`PivotPairLdlt::factor`].
+    pub fn values_mut(&mut self) -> &mut [f64] {
+        &mut self.matrix.values
+    }
+
+    /// The numeric factorisation of the current values: false when a value or a pivot is
+    /// not finite or a pivot (1x1, or a 2x2 block's determinant) is zero.
+    pub fn factor(&mut self) -> bool {
+        matches!(self.matrix.factor(), FactorOutcome::Ok(_))
+    }
+
+    /// The factor of the last successful [`PivotPairLdlt::factor`] (`None` otherwise).
+    pub fn parts(&self) -> Option<FactorParts<'_>> {
+        self.matrix.factor_parts()
+    }
+
+    /// The elimination order: node `order[k]` of the matrix is eliminated `k`-th, and
+    /// its inverse (`inverse[i]` is the position of node `i`).
+    pub fn order(&self) -> (&[usize], &[usize]) {
+        let (fwd, inv, _, _) = self.matrix.factor_pattern();
+        (fwd, inv)
+    }
+
+    /// The pattern of `L`'s strict lower part by columns in the eliminated numbering
+    /// (`l_ptr`, `l_row`; the values are [`FactorParts::l`] after a factorisation).
+    pub fn l_pattern(&self) -> (&[usize], &[usize]) {
+        let (_, _, l_ptr, l_row) = self.matrix.factor_pattern();
+        (l_ptr, l_row)
+    }
+}
+
 /// `out = A v` and `abs_out = |A| |v|` for a symmetric matrix given by its lower
 /// triangle in CSC.
 fn sym_lower_mul_with_abs(

@@ -113,14 +113,17 @@ impl LinearSolver for Ldlt {
 /// strict lower part by columns in the eliminated numbering, and `D` with its 2x2
 /// blocks.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct FactorParts<'a> {
-    /// Column `j` of `L` holds rows `l_row[l_ptr[j]..l_ptr[j + 1]]` (ascending, `> j`)
-    /// with values `l[..]` alongside.
+pub struct FactorParts<'a> {
+    /// Column pointers of `L`'s strict lower part: column `j` holds rows
+    /// `l_row[l_ptr[j]..l_ptr[j + 1]]` (ascending, `> j`).
     pub l_ptr: &'a [usize],
+    /// Row indices of `L`'s strict lower part.
     pub l_row: &'a [usize],
+    /// Values of `L`'s strict lower part, alongside `l_row`.
     pub l: &'a [f64],
-    /// `D`'s diagonal, `1 / d_t` of its 1x1 pivots, and the pair state.
+    /// `D`'s diagonal (both diagonal entries of a 2x2 block; see [`FactorParts::block`]).
     pub d: &'a [f64],
+    /// `1 / d_t` of the 1x1 pivots (not meaningful inside 2x2 blocks).
     pub dinv: &'a [f64],
     kind: &'a [u8],
     block: &'a [bool],

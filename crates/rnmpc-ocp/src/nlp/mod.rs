@@ -10,7 +10,8 @@
 //! with the primal-dual barrier method and filter line search of Waechter and Biegler
 //! (2006), IPOPT's defaults: see the module docs of the iteration (`ipm`), of the KKT
 //! linear algebra (`kkt`), of the restoration phase (`resto`) and of [`Solver`] (the
-//! final KKT system offered for sensitivity analysis).
+//! final KKT system offered for sensitivity analysis, [`FinalKkt`], with the
+//! factorisation [`PivotPairLdlt`] to factorise it).
 //!
 //! ```no_run
 //! # fn demo<P: rnmpc_ocp::nlp::Nlp>(problem: &mut P) -> Result<(), rnmpc_ocp::nlp::SolverError> {
@@ -21,7 +22,6 @@
 //! # Ok(()) }
 //! ```
 
-mod final_system;
 mod ipm;
 mod kkt;
 mod ldlt;
@@ -32,9 +32,11 @@ mod settings;
 mod solver;
 mod types;
 
+pub use kkt::PivotPairLdlt;
+pub use ldlt::FactorParts;
 pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp};
 pub use settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings};
-pub use solver::{HessianDegeneracy, KktMatrixRef, Solver, SolverMemory};
+pub use solver::{FinalKkt, HessianDegeneracy, KktMatrixRef, NOT_IN_SYSTEM, Solver, SolverMemory};
 pub use types::{
     IterationInfo, IterationObserver, Solution, SolverError, Statistics, Status, WarmStart,
 };

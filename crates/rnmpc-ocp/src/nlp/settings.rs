@@ -184,9 +184,8 @@ pub struct Settings {
     /// solver's memory is kept).
     pub pivot_pairs: PivotPairs,
     /// Evaluate the Lagrangian Hessian at the final iterate so that the final KKT system
-    /// ([`super::Solver::solve_kkt`] and the other final-system calls, used by
-    /// sensitivities) is available after the solve (no IPOPT option; default `true`).
-    /// `false` saves one Hessian evaluation per solve; the final system is then
+    /// ([`super::Solver::final_kkt`], used by sensitivities) is available after the solve
+    /// (no IPOPT option; default `true`). `false` saves one Hessian evaluation per solve; the final system is then
     /// unavailable (`SolverError::KktUnavailable`).
     pub final_kkt: bool,
     /// Restoration phase penalty `rho` of the l1 infeasibility (IPOPT

@@ -3,8 +3,8 @@
 //!
 //! # The final KKT system
 //!
-//! After a solve that ended at a finite iterate, [`Solver::solve_kkt`] solves, in the
-//! original variables and constraints,
+//! After a solve that ended at a finite iterate, [`Solver::final_kkt`] gives, in the
+//! original variables and constraints, the exact matrix of
 //!
 //! ```text
 //!     [ H + Sigma_x    J'   ] [ dx      ]   [ r_x ]
@@ -16,29 +16,22 @@
 //! `D_g[i] = 1/Sigma_s[i]` with `Sigma_s = v_l/(s - g_l) + v_u/(g_u - s)` on inequality
 //! rows and `D_g[i] = 0` on equality rows. Fixed variables are not unknowns (their
 //! `dx` is 0 and their `r_x` is ignored); rows with two infinite bounds are not in the
-//! system (their `dlambda` is 0). No inertia-correction term is present. At the robot's
-//! converged points `K` has entries up to `1e17` and many (near) zero diagonal entries
-//! (covariance entries and states next to equality rows), so the final system is
-//! factorised on its own (`final_system`): symmetric Ruiz equilibration `S K S` with
-//! power-of-two scales, and the iteration's up-looking `L D L^T` with a pivot pair for
-//! every free variable without bounds (1x1 or 2x2 pivots by Bunch and Kaufman's test;
-//! symbolic structure built once), exact with no perturbed pivot. Each solve is checked
-//! against the exact matrix and refined only when above the tolerance. Solves report the
-//! normwise backward error of the equilibrated system,
-//! `||S (b - K x)|| / (||S b|| + ||S K S|| ||S^-1 x||)`; on the robot's robust OCP the
-//! first solve reaches about `1e-16` (`tests/solver_robust_ocp.rs`).
-//! [`Solver::solve_kkt_columns`] solves many right-hand sides at once (row-major),
-//! [`Solver::solve_kkt`] one.
-//! [`Solver::final_kkt_matrix`] exposes that exact matrix.
+//! system (their `dlambda` is 0). No inertia-correction term is present. The matrix is
+//! assembled on the first call after a solve (no allocation) and comes with what a
+//! factorisation of it needs: the maps between the system's unknowns and the problem's
+//! variables and rows, which unknowns have no finite bound and which rows are equalities
+//! (the pivot pairs of [`PivotPairLdlt`](super::PivotPairLdlt)), and stamps that tell
+//! when the pattern or the values changed. The sensitivity crate (`rnmpc-sens`)
+//! equilibrates, factorises and solves it.
 
 use std::io::Write;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use super::final_system::{Columns, FinalSystem, SparseColumns};
-use super::ipm::{Ipm, Output, RestoCheck, RunCtx, RunEnd};
-use super::kkt::{NONE, inf_norm};
+use super::ipm::{Ipm, Output, RestoStructure, RunCtx, RunEnd, restoration};
+use super::kkt::NONE;
 use super::problem::Nlp;
-use super::resto::{RestoData, RestoNlp};
+use super::resto::RestoData;
 use super::settings::{MuStrategy, PivotPairs, Settings};
 use super::types::{IterationObserver, Solution, SolverError, Statistics, Status, WarmStart};
 
@@ -76,13 +69,51 @@ impl KktMatrixRef<'_> {
     }
 }
 
+/// The marker of [`FinalKkt::free_index`] and [`FinalKkt::active_index`] for a variable
+/// or row that is not an unknown of the final KKT system.
+pub const NOT_IN_SYSTEM: usize = NONE;
+
+/// The exact final KKT system of the last solve ([`Solver::final_kkt`]).
+#[derive(Debug, Clone, Copy)]
+pub struct FinalKkt<'a> {
+    /// The matrix (lower triangle, exact values) and its unknowns.
+    pub matrix: KktMatrixRef<'a>,
+    /// Number of variables `n` of the problem.
+    pub n_variables: usize,
+    /// Number of constraint rows `m` of the problem.
+    pub n_constraints: usize,
+    /// The unknown of each variable (`n` entries; [`NOT_IN_SYSTEM`] for fixed ones).
+    pub free_index: &'a [usize],
+    /// The unknown of each constraint row minus the number of free variables (`m`
+    /// entries; [`NOT_IN_SYSTEM`] for rows outside the system).
+    pub active_index: &'a [usize],
+    /// Per free variable (in the order of `matrix.free_variables`): no finite bound.
+    pub unbounded: &'a [bool],
+    /// Per row in the system (in the order of `matrix.active_rows`): equal bounds.
+    pub equality: &'a [bool],
+    /// Changes whenever the pattern, the maps or the flags above change (a stamp
+    /// unique across every solver of the process).
+    pub structure: u64,
+    /// Changes whenever the values change: one stamp per assembly, unique across every
+    /// solver of the process.
+    pub version: u64,
+}
+
+/// A stamp unique across the process (for [`FinalKkt::structure`] and
+/// [`FinalKkt::version`]).
+fn next_stamp() -> u64 {
+    static STAMP: AtomicU64 = AtomicU64::new(1);
+    STAMP.fetch_add(1, Ordering::Relaxed)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum FinalKkt {
+enum FinalState {
     Unavailable,
     /// The last solve ran with `Settings::final_kkt = false`.
     NotRequested,
     Pending,
-    Factored,
+    /// Assembled, with this version stamp.
+    Assembled(u64),
 }
 
 /// Interior-point solver workspace for one problem structure.
@@ -120,8 +151,14 @@ pub struct Solver {
     r_hess_rows: Vec<usize>,
     r_hess_cols: Vec<usize>,
     solution: Solution,
-    final_kkt: FinalKkt,
-    final_system: FinalSystem,
+    final_kkt: FinalState,
+    /// Per free variable of the outer workspace: no finite bound (pivot pairs of the
+    /// final system).
+    final_unbounded: Vec<bool>,
+    /// Per active row of the outer workspace: equal bounds.
+    final_equality: Vec<bool>,
+    /// [`FinalKkt::structure`] of the outer workspace.
+    structure: u64,
     log: Option<Box<dyn Write>>,
     observer: Option<Box<dyn IterationObserver>>,
 }
@@ -257,7 +294,7 @@ impl Solver {
             settings.max_iter,
             PivotPairs::Off,
         )?;
-        let final_system = outer.final_system();
+        let (final_unbounded, final_equality) = outer.final_pairing();
         Ok(Self {
             resto_settings: resto_settings_from(&settings),
             settings,
@@ -282,8 +319,10 @@ impl Solver {
             r_hess_rows: rhr,
             r_hess_cols: rhc,
             solution: Solution::empty(n, m),
-            final_kkt: FinalKkt::Unavailable,
-            final_system,
+            final_kkt: FinalState::Unavailable,
+            final_unbounded,
+            final_equality,
+            structure: next_stamp(),
             log: None,
             observer: None,
         })
@@ -305,7 +344,7 @@ impl Solver {
         self.resto_settings = resto_settings_from(&settings);
         self.settings = settings;
         if switch {
-            // The degeneracy verdicts and the equilibration carry over, so that a
+            // The degeneracy verdicts carry over, so that a
             // workspace's solves do not depend on how often the pairing was switched.
             let memory = self.memory();
             let wanted = self.settings.pivot_pairs;
@@ -323,7 +362,7 @@ impl Solver {
                     self.spare_outer = Some((previous, current));
                 }
             }
-            self.restore_memory(&memory)?;
+            self.restore_memory(&memory);
         }
         Ok(())
     }
@@ -391,7 +430,8 @@ impl Solver {
             PivotPairs::Off,
         )?;
         self.resto = resto;
-        self.final_system = self.outer.final_system();
+        (self.final_unbounded, self.final_equality) = self.outer.final_pairing();
+        self.structure = next_stamp();
         self.r_jac_rows = rjr;
         self.r_jac_cols = rjc;
         self.r_hess_rows = rhr;
@@ -501,7 +541,7 @@ impl Solver {
         {
             self.rebuild()?;
         }
-        self.final_kkt = FinalKkt::Unavailable;
+        self.final_kkt = FinalState::Unavailable;
         self.outer.kkt.use_ref = false;
         self.outer.kkt.componentwise = false;
         self.outer
@@ -592,9 +632,9 @@ impl Solver {
         // final KKT system needs the Hessian at the final iterate
         let finite = self.outer.x.iter().all(|v| v.is_finite()) && self.outer.f.is_finite();
         if !self.settings.final_kkt {
-            self.final_kkt = FinalKkt::NotRequested;
+            self.final_kkt = FinalState::NotRequested;
         } else if finite && status != Status::InvalidNumber && self.outer.evaluate_hessian(prob) {
-            self.final_kkt = FinalKkt::Pending;
+            self.final_kkt = FinalState::Pending;
         }
         self.fill_solution(status, iterations, start);
         Ok(&self.solution)
@@ -663,219 +703,63 @@ impl Solver {
         sol.statistics = st;
     }
 
-    fn prepare_final_kkt(&mut self) -> Result<(), SolverError> {
-        match self.final_kkt {
-            FinalKkt::Unavailable => Err(SolverError::KktUnavailable("no finite final iterate")),
-            FinalKkt::NotRequested => Err(SolverError::KktUnavailable(
-                "the solve ran with Settings::final_kkt = false",
-            )),
-            FinalKkt::Factored => Ok(()),
-            FinalKkt::Pending => {
+    /// The structure of the final KKT system ([`FinalKkt`] with `version` 0 and values
+    /// that mean nothing): available before any solve, for workspaces built from it.
+    pub fn final_kkt_structure(&self) -> FinalKkt<'_> {
+        self.final_view(0)
+    }
+
+    fn final_view(&self, version: u64) -> FinalKkt<'_> {
+        let o = &self.outer;
+        FinalKkt {
+            matrix: KktMatrixRef {
+                dim: o.kkt.dim,
+                col_ptr: &o.kkt.col_ptr,
+                row_idx: &o.kkt.row_idx,
+                values: &o.kkt.ref_values,
+                free_variables: &o.xf,
+                active_rows: &o.act,
+            },
+            n_variables: self.n,
+            n_constraints: self.m,
+            free_index: &o.col_free,
+            active_index: &o.row_act,
+            unbounded: &self.final_unbounded,
+            equality: &self.final_equality,
+            structure: self.structure,
+            version,
+        }
+    }
+
+    /// The exact final KKT system of the last solve (module documentation), assembled
+    /// on the first call after the solve (no allocation).
+    ///
+    /// # Errors
+    /// [`SolverError::KktUnavailable`] when the last solve ended without a finite final
+    /// iterate (or its Hessian could not be evaluated), or ran with
+    /// [`Settings::final_kkt`] off.
+    pub fn final_kkt(&mut self) -> Result<FinalKkt<'_>, SolverError> {
+        let version = match self.final_kkt {
+            FinalState::Unavailable => {
+                return Err(SolverError::KktUnavailable("no finite final iterate"));
+            }
+            FinalState::NotRequested => {
+                return Err(SolverError::KktUnavailable(
+                    "the solve ran with Settings::final_kkt = false",
+                ));
+            }
+            FinalState::Assembled(version) => version,
+            FinalState::Pending => {
                 let o = &mut self.outer;
                 o.assemble(true, true, 0.0, 0.0);
                 // The exact values into `ref_values` (no regularisation here).
                 o.kkt.regularize_constraint_block(o.nf, 0.0);
-                // The equilibrated matrix S K S, factorised with pivot pairs
-                // (module docs of `final_system`).
-                if !self.final_system.factor(&mut o.kkt) {
-                    self.final_kkt = FinalKkt::Unavailable;
-                    return Err(SolverError::KktUnavailable("final KKT matrix is singular"));
-                }
-                self.final_kkt = FinalKkt::Factored;
-                Ok(())
+                let version = next_stamp();
+                self.final_kkt = FinalState::Assembled(version);
+                version
             }
-        }
-    }
-
-    /// Assembles and factorises the final KKT system now (even if it is factorised
-    /// already). [`Solver::solve_kkt`] does this on its first call after a solve; call
-    /// this to choose when the work happens, or to time it.
-    ///
-    /// # Errors
-    /// As [`Solver::solve_kkt`].
-    pub fn factor_final_kkt(&mut self) -> Result<(), SolverError> {
-        if self.final_kkt == FinalKkt::Factored {
-            self.final_kkt = FinalKkt::Pending;
-        }
-        self.prepare_final_kkt()
-    }
-
-    /// Solves the final KKT system (see the module documentation) in place:
-    /// on entry `r_x` (length `n`) and `r_g` (length `m`) hold the right-hand side, on
-    /// return `dx` and `dlambda`. Returns the backward error reached,
-    /// `||S (b - K x)||_inf / (||S b||_inf + ||S K S||_inf ||S^-1 x||_inf)` in the reduced
-    /// numbering, `S` the symmetric equilibration of `K` (module documentation).
-    ///
-    /// The first call after a solve factorises the matrix (no allocation).
-    ///
-    /// # Errors
-    /// [`SolverError::KktUnavailable`] when no finite final iterate exists or the
-    /// matrix is singular; [`SolverError::DimensionMismatch`] for wrong lengths.
-    pub fn solve_kkt(&mut self, r_x: &mut [f64], r_g: &mut [f64]) -> Result<f64, SolverError> {
-        self.solve_kkt_columns(r_x, r_g, 1, 1e-14)
-    }
-
-    /// Solves the final KKT system for `ncols` right-hand sides at once, in place and
-    /// row-major: entry `(j, c)` of `r_x` (`n x ncols`) is `r_x[j * ncols + c]`, likewise
-    /// `r_g` (`m x ncols`). Returns the worst backward error over the columns (as
-    /// [`Solver::solve_kkt`], which uses `tolerance = 1e-14`); the columns are refined
-    /// together until every error is at most `tolerance` or the worst stops improving.
-    ///
-    /// Allocates only when `ncols` (or the structure) grows beyond an earlier call.
-    ///
-    /// # Errors
-    /// As [`Solver::solve_kkt`].
-    pub fn solve_kkt_columns(
-        &mut self,
-        r_x: &mut [f64],
-        r_g: &mut [f64],
-        ncols: usize,
-        tolerance: f64,
-    ) -> Result<f64, SolverError> {
-        if r_x.len() != self.n * ncols {
-            return Err(SolverError::DimensionMismatch {
-                what: "r_x",
-                expected: self.n * ncols,
-                got: r_x.len(),
-            });
-        }
-        if r_g.len() != self.m * ncols {
-            return Err(SolverError::DimensionMismatch {
-                what: "r_g",
-                expected: self.m * ncols,
-                got: r_g.len(),
-            });
-        }
-        self.prepare_final_kkt()?;
-        if ncols == 0 {
-            return Ok(0.0);
-        }
-        let o = &self.outer;
-        let nc = ncols;
-        let rel = self.final_system.solve(
-            &o.kkt,
-            Columns {
-                x: r_x,
-                g: r_g,
-                free: &o.xf,
-                active: &o.act,
-                nc,
-            },
-            10,
-            tolerance,
-        );
-        // Fixed variables and rows outside the system: zero.
-        for (j, &f) in o.col_free.iter().enumerate() {
-            if f == NONE {
-                r_x[j * nc..(j + 1) * nc].fill(0.0);
-            }
-        }
-        for (i, &a) in o.row_act.iter().enumerate() {
-            if a == NONE {
-                r_g[i * nc..(i + 1) * nc].fill(0.0);
-            }
-        }
-        if !rel.is_finite() {
-            return Err(SolverError::KktUnavailable("final KKT solve is not finite"));
-        }
-        Ok(rel)
-    }
-
-    /// The Schur complement `B' K^-1 B` of the final KKT matrix `K` for `ncols` sparse
-    /// columns `B = [B_x; B_g]`, given as triplets `(variable, column, value)` in `b_x`
-    /// and `(constraint row, column, value)` in `b_g` (duplicates summed), written into
-    /// `out` (`ncols x ncols`, row-major, exactly symmetric). Entries in the rows of fixed
-    /// variables and of rows outside the system are left out, as the solves leave those
-    /// rows' solutions zero.
-    ///
-    /// This takes the forward solve of the factor alone (`W' D^-1 W`, `W = L^-1 P S B`,
-    /// module documentation of the final system), half the triangular solves of
-    /// [`Solver::solve_kkt_columns`] and no residual per column. Returns the backward
-    /// error of one combination of the columns with fixed pseudo-random signs, its
-    /// solution completed from the columns' forward solves and measured as
-    /// [`Solver::solve_kkt`] measures a column: a check of these columns together, not of
-    /// each column. Callers that need more solve the columns.
-    ///
-    /// Before any of it, the factor's growth `g` predicts the backward error as
-    /// `eps g` (module documentation of the final system): when that exceeds
-    /// `max_error`, nothing is computed, `out` is left as it is and `eps g` is
-    /// returned. Callers compare the result with `max_error` either way.
-    ///
-    /// Allocates only when `ncols` (or the structure) grows beyond an earlier call.
-    ///
-    /// # Errors
-    /// As [`Solver::solve_kkt`], and [`SolverError::ColumnEntryOutOfRange`] for an
-    /// entry outside the blocks; [`SolverError::KktUnavailable`] also when a value of
-    /// the result is not finite.
-    pub fn kkt_schur_complement(
-        &mut self,
-        b_x: &[(usize, usize, f64)],
-        b_g: &[(usize, usize, f64)],
-        ncols: usize,
-        out: &mut [f64],
-        max_error: f64,
-    ) -> Result<f64, SolverError> {
-        if out.len() != ncols * ncols {
-            return Err(SolverError::DimensionMismatch {
-                what: "out",
-                expected: ncols * ncols,
-                got: out.len(),
-            });
-        }
-        for (what, entries, rows) in [("b_x", b_x, self.n), ("b_g", b_g, self.m)] {
-            if let Some((entry, &(row, col, _))) = entries
-                .iter()
-                .enumerate()
-                .find(|(_, e)| e.0 >= rows || e.1 >= ncols)
-            {
-                return Err(SolverError::ColumnEntryOutOfRange {
-                    what,
-                    entry,
-                    row,
-                    col,
-                    rows,
-                    ncols,
-                });
-            }
-        }
-        self.prepare_final_kkt()?;
-        let o = &self.outer;
-        let err = self.final_system.schur(
-            &o.kkt,
-            SparseColumns {
-                x: b_x,
-                g: b_g,
-                col_free: &o.col_free,
-                row_act: &o.row_act,
-                nf: o.nf,
-                nc: ncols,
-            },
-            out,
-            max_error,
-        );
-        if !err.is_finite() {
-            return Err(SolverError::KktUnavailable(
-                "the final KKT system's Schur complement is not finite",
-            ));
-        }
-        Ok(err)
-    }
-
-    /// The exact final KKT matrix (see the module documentation and [`KktMatrixRef`]).
-    ///
-    /// # Errors
-    /// As [`Solver::solve_kkt`].
-    pub fn final_kkt_matrix(&mut self) -> Result<KktMatrixRef<'_>, SolverError> {
-        self.prepare_final_kkt()?;
-        let o = &self.outer;
-        Ok(KktMatrixRef {
-            dim: o.kkt.dim,
-            col_ptr: &o.kkt.col_ptr,
-            row_idx: &o.kkt.row_idx,
-            values: &o.kkt.ref_values,
-            free_variables: &o.xf,
-            active_rows: &o.act,
-        })
+        };
+        Ok(self.final_view(version))
     }
 }
 
@@ -930,154 +814,6 @@ impl<P: Nlp + ?Sized> Nlp for Adapter<'_, P> {
     }
 }
 
-struct RestoStructure<'a> {
-    jac_rows: &'a [usize],
-    jac_cols: &'a [usize],
-    hess_rows: &'a [usize],
-    hess_cols: &'a [usize],
-}
-
-/// Runs the restoration phase from the outer iterate; on success the outer iterate is
-/// replaced by the restored point (with least-squares `y`).
-#[allow(clippy::too_many_arguments)]
-fn restoration(
-    outer: &mut Ipm,
-    inner: &mut Ipm,
-    data: &mut RestoData,
-    st: RestoStructure<'_>,
-    set: &Settings,
-    rset: &Settings,
-    prob: &mut dyn Nlp,
-    ctx: &mut RunCtx<'_>,
-) -> Result<(), Status> {
-    outer.stats.restoration_calls += 1;
-    let theta_start = outer.theta();
-    if outer.ma == 0 || theta_start <= f64::MIN_POSITIVE {
-        return Err(Status::RestorationFailed);
-    }
-    outer.augment_filter_current();
-    outer.load_full(false);
-    data.x_r.copy_from_slice(&outer.x_full);
-    for j in 0..data.n {
-        data.d_r[j] = (1.0 / data.x_r[j].abs()).min(1.0);
-    }
-    let mu_r = outer.mu.max(inf_norm(&outer.cres)).min(1e3);
-    data.zeta = mu_r.sqrt();
-    let rho = data.rho;
-    let nfo = outer.nf;
-    let ma = outer.ma;
-    inner.x[..nfo].copy_from_slice(&outer.x);
-    for k in 0..ma {
-        let c = outer.cres[k];
-        let a = (mu_r - rho * c) / (2.0 * rho);
-        let nn = a + (a * a + mu_r * c / (2.0 * rho)).sqrt();
-        let nn = nn.max(1e-12 * mu_r.max(1.0));
-        inner.x[nfo + k] = c + nn;
-        inner.x[nfo + ma + k] = nn;
-    }
-    // p = c + n can underflow to 0 by cancellation: keep it strictly positive
-    for k in 0..ma {
-        if inner.x[nfo + k].is_nan() || inner.x[nfo + k] <= 0.0 {
-            inner.x[nfo + k] = 1e-12 * mu_r.max(1.0);
-        }
-    }
-    inner.s.copy_from_slice(&outer.s);
-    inner.y.fill(0.0);
-    for j in 0..nfo {
-        inner.zl[j] = outer.zl[j].min(rho);
-        inner.zu[j] = outer.zu[j].min(rho);
-    }
-    for t in nfo..inner.nf {
-        inner.zl[t] = mu_r / inner.x[t];
-        inner.zu[t] = 0.0;
-    }
-    for k in 0..ma {
-        inner.vl[k] = outer.vl[k].min(rho);
-        inner.vu[k] = outer.vu[k].min(rho);
-    }
-    let iters_before = inner.stats.iterations;
-    let end = {
-        let mut rp = RestoNlp {
-            orig: prob,
-            d: data,
-            jac_rows: st.jac_rows,
-            jac_cols: st.jac_cols,
-            hess_rows: st.hess_rows,
-            hess_cols: st.hess_cols,
-        };
-        if !inner.evaluate_current(&mut rp) {
-            return Err(Status::RestorationFailed);
-        }
-        inner.reset_state(mu_r, rset);
-        let check = RestoCheck {
-            outer,
-            f_orig: &data.f_orig,
-            inf_pr_start: inf_norm(&outer.cres),
-        };
-        inner.run(&mut rp, rset, ctx, Some(&check))
-    };
-    outer.stats.restoration_iterations += inner.stats.iterations - iters_before;
-    match end {
-        RunEnd::RestoSuccess => {
-            outer.accept_restored_point(&inner.x[..nfo], &inner.s, set);
-            if !outer.evaluate_current(prob) {
-                return Err(Status::InvalidNumber);
-            }
-            outer.y.fill(0.0);
-            if set.constr_mult_reset_threshold > 0.0 {
-                outer.least_squares_y(set.constr_mult_reset_threshold, set);
-            }
-            outer.after_restoration();
-            Ok(())
-        }
-        RunEnd::Finished(s) => {
-            let mut viol: f64 = 0.0;
-            for k in 0..ma {
-                viol = viol.max((inner.cres[k] + inner.x[nfo + k] - inner.x[nfo + ma + k]).abs());
-            }
-            take_resto_iterate(outer, inner, prob);
-            match s {
-                Status::Solved
-                | Status::SolvedToAcceptableLevel
-                | Status::SearchDirectionTooSmall => {
-                    if viol > set.constr_viol_tol {
-                        Err(Status::LocalInfeasibility)
-                    } else {
-                        Err(Status::RestorationFailed)
-                    }
-                }
-                Status::MaxIterations | Status::MaxWallTime | Status::InvalidNumber => Err(s),
-                _ => Err(Status::RestorationFailed),
-            }
-        }
-        RunEnd::NeedRestoration => {
-            take_resto_iterate(outer, inner, prob);
-            Err(Status::RestorationFailed)
-        }
-    }
-}
-
-/// After a failed restoration phase the solution is the last restoration iterate, as in
-/// IPOPT (its original components `x`, `s`, `y` and bound multipliers): for a
-/// `LocalInfeasibility` verdict that is the stationary point of the infeasibility, not
-/// the point where the restoration phase started. The outer iterate is left unchanged
-/// when the original problem cannot be evaluated there.
-fn take_resto_iterate(outer: &mut Ipm, inner: &Ipm, prob: &mut dyn Nlp) {
-    let nfo = outer.nf;
-    let ma = outer.ma;
-    if !inner.x[..nfo].iter().chain(&inner.s).all(|v| v.is_finite()) {
-        return;
-    }
-    if !outer.move_to_point(&inner.x[..nfo], &inner.s, prob) {
-        return;
-    }
-    outer.y.copy_from_slice(&inner.y[..ma]);
-    outer.zl.copy_from_slice(&inner.zl[..nfo]);
-    outer.zu.copy_from_slice(&inner.zu[..nfo]);
-    outer.vl.copy_from_slice(&inner.vl[..ma]);
-    outer.vu.copy_from_slice(&inner.vu[..ma]);
-}
-
 /// IPOPT's verdict on the structural degeneracy of the Hessian block, kept by a
 /// [`Solver`] across the solves of one structure (see [`SolverMemory`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1092,11 +828,10 @@ pub enum HessianDegeneracy {
 
 /// What a [`Solver`] carries from one solve to the next besides the problem's structure
 /// and the settings: the structural-degeneracy verdicts of the main and the restoration
-/// iteration, and the Ruiz iterate the equilibration of the next final KKT system starts
-/// from. A workspace of the same structure given this memory ([`Solver::restore_memory`])
-/// solves and factorises the next problems bit for bit as the one it came from (e.g.
-/// after a checkpoint). The verdicts only save factorisations; the Ruiz iterate changes
-/// the equilibration, hence the rounding of later sensitivities.
+/// iteration. A workspace of the same structure given this memory
+/// ([`Solver::restore_memory`]) solves and factorises the next problems bit for bit as
+/// the one it came from (e.g. after a checkpoint); the verdicts only save
+/// factorisations.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverMemory {
     /// The main iteration's verdict.
@@ -1116,8 +851,6 @@ pub struct SolverMemory {
     pub restoration_jacobian_degeneracy: HessianDegeneracy,
     /// Its count.
     pub restoration_jacobian_singular_matrices: usize,
-    /// The Ruiz iterate of the final KKT system (one entry per unknown of it).
-    pub equilibration: Vec<f64>,
 }
 
 impl Solver {
@@ -1139,38 +872,12 @@ impl Solver {
             jacobian_singular_matrices,
             restoration_jacobian_degeneracy,
             restoration_jacobian_singular_matrices,
-            equilibration: self.final_system.ruiz_memory().to_vec(),
         }
     }
 
     /// Puts a [`Solver::memory`] of a workspace of the same structure into this one
     /// (allocation-free).
-    ///
-    /// # Errors
-    /// [`SolverError::DimensionMismatch`] when the equilibration does not have the final
-    /// KKT system's dimension, or [`SolverError::InvalidSetting`] (field
-    /// `equilibration`, with the entry) when an entry of it is not positive and finite;
-    /// nothing is changed then.
-    pub fn restore_memory(&mut self, memory: &SolverMemory) -> Result<(), SolverError> {
-        let dim = self.final_system.ruiz_memory().len();
-        if memory.equilibration.len() != dim {
-            return Err(SolverError::DimensionMismatch {
-                what: "equilibration",
-                expected: dim,
-                got: memory.equilibration.len(),
-            });
-        }
-        if let Some(&bad) = memory
-            .equilibration
-            .iter()
-            .find(|v| !(v.is_finite() && **v > 0.0))
-        {
-            return Err(SolverError::InvalidSetting {
-                field: "equilibration",
-                value: bad,
-            });
-        }
-        self.final_system.restore_ruiz_memory(&memory.equilibration);
+    pub fn restore_memory(&mut self, memory: &SolverMemory) {
         self.outer
             .restore_degeneracy_memory(memory.degeneracy, memory.singular_matrices);
         self.inner.restore_degeneracy_memory(
@@ -1185,6 +892,5 @@ impl Solver {
             memory.restoration_jacobian_degeneracy,
             memory.restoration_jacobian_singular_matrices,
         );
-        Ok(())
     }
 }

@@ -2,6 +2,7 @@
 
 /// Which NLP to build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Scheme {
     /// The approximate robust NMPC (eq. RNMPC): covariance variables and tightened rows.
     Robust,
@@ -12,6 +13,7 @@ pub enum Scheme {
 /// The margin function `m(sigma)` of the tightened rows
 /// `h + m(sigma) sqrt(b' Sigma b + eps) <= zeta`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Margin {
     /// `m(sigma) = sqrt(2 sigma)`: the paper's NLP, literally; the ellipsoid
     /// `dx' Sigma^-1 dx <= 2 sigma`.
@@ -59,6 +61,7 @@ fn regularized_lower_gamma(a: f64, x: f64) -> f64 {
 
 /// The feedback gain `K_k` used in the covariance propagation.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum FeedbackGain {
     /// Time-varying discrete LQR on the linearisation of `f(., ., 0)` along the reference,
     /// undiscounted backward Riccati recursion with `P_N = Q_f`, recomputed at every call.

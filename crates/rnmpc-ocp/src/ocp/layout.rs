@@ -18,12 +18,14 @@
 //!
 //! **Parameters** `theta` in the canonical order
 //! `[M (nx x nx row-major) | dbar_0..dbar_{N-1} (nd each) | Lambda packed | sigma_1..sigma_N]`
-//! (75 entries for the robot with `N = 15`), see [`ThetaLayout`].
+//! (75 entries for the robot with `N = 15`), see [`ThetaLayout`]; each stage's functions
+//! take theirs as `p_k = (dbar_k, Lambda, sigma_k, M)`, see [`StageParameters`].
 
 use rnmpc_model::covariance::packed_len;
 
 /// Offsets of the canonical parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ThetaLayout {
     /// States.
     pub nx: usize,
@@ -87,6 +89,39 @@ impl ThetaLayout {
             }
         }
         format!("sigma_{}", i - self.lambda() - packed_len(self.nd) + 1)
+    }
+}
+
+/// Offsets of one stage's parameter vector `p_k = (dbar_k (nd), Lambda packed, sigma_k,
+/// M (nx^2 row-major))`, the order in which the stage functions take them (the
+/// transcription gathers `p_k` from the canonical `theta` of [`ThetaLayout`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StageParameters {
+    /// Offset of `dbar_k`.
+    pub dbar: usize,
+    /// Offset of packed `Lambda`.
+    pub lambda: usize,
+    /// Offset of `sigma_k`.
+    pub sigma: usize,
+    /// Offset of `M`.
+    pub m: usize,
+    /// Length of `p_k`.
+    pub len: usize,
+}
+
+impl StageParameters {
+    /// The offsets for `nx` states and `nd` disturbances.
+    pub fn new(nx: usize, nd: usize) -> Self {
+        let lambda = nd;
+        let sigma = lambda + packed_len(nd);
+        let m = sigma + 1;
+        Self {
+            dbar: 0,
+            lambda,
+            sigma,
+            m,
+            len: m + nx * nx,
+        }
     }
 }
 

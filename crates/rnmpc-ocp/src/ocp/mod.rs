@@ -14,5 +14,5 @@ pub mod lqr;
 pub mod transcription;
 
 pub use config::{FeedbackGain, Margin, OcpConfig, OcpError, Scheme};
-pub use layout::{Layout, ThetaLayout};
+pub use layout::{Layout, StageParameters, ThetaLayout};
 pub use transcription::{OcpModel, RobustOcp, StageParameterDerivatives, ThetaDerivativesMut};

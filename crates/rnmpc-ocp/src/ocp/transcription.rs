@@ -55,7 +55,7 @@ use closed_form::Work;
 pub use parameters::ThetaDerivativesMut;
 
 use super::config::{FeedbackGain, Margin, OcpConfig, OcpError, Scheme};
-use super::layout::Layout;
+use super::layout::{Layout, StageParameters};
 use super::lqr::lqr_gains;
 use crate::nlp::{EvalError, EvalResult, Nlp, Solution, WarmStart};
 
@@ -156,29 +156,6 @@ pub struct RobustOcp<F, L, T, H> {
     hess_cols: Vec<usize>,
 }
 
-/// Parameters of one stage: `p = (dbar (nd), Lambda packed, sigma, M (nx^2))`.
-#[derive(Debug, Clone, Copy)]
-struct ParamOffsets {
-    dbar: usize,
-    lambda: usize,
-    sigma: usize,
-    m: usize,
-    len: usize,
-}
-
-fn param_offsets(nx: usize, nd: usize) -> ParamOffsets {
-    let lambda = nd;
-    let sigma = lambda + packed_len(nd);
-    let m = sigma + 1;
-    ParamOffsets {
-        dbar: 0,
-        lambda,
-        sigma,
-        m,
-        len: m + nx * nx,
-    }
-}
-
 /// The guarded root `r(q)`.
 fn guarded_sqrt<S: Scalar>(q: S, eps: f64) -> S {
     if q.value() >= 0.0 {
@@ -232,7 +209,7 @@ where
     /// The stage parameters `p_k` from `theta` (unused entries zero).
     fn stage_params(&self, k: usize, p: &mut Buf<f64>) {
         let (nx, _, nd, _, _) = self.dims();
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let tl = &self.layout.theta;
         p.clear();
         p.resize(po.len, 0.0);
@@ -250,10 +227,10 @@ where
     /// The entry of `theta` behind each stage parameter of `p_k` (`None` where the stage's
     /// functions do not depend on it: `dbar` and `Lambda` at `k = N`, `sigma` and `M` at
     /// `k = 0`, `M` at `k = N`, all but `dbar` for the nominal scheme). `out` has
-    /// `param_offsets(nx, nd).len` entries.
+    /// `StageParameters::new(nx, nd).len` entries.
     fn stage_theta_index(&self, k: usize, out: &mut [Option<usize>]) {
         let (nx, _, nd, _, _) = self.dims();
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let tl = &self.layout.theta;
         let n = self.layout.horizon;
         out.fill(None);
@@ -366,7 +343,7 @@ where
             }
             q[j] = acc;
         }
-        let sig = p[param_offsets(nx, nd).sigma];
+        let sig = p[StageParameters::new(nx, nd).sigma];
         match self.config.margin {
             Margin::Paper => (sig * 2.0).sqrt(),
             Margin::Radius => sig,
@@ -401,7 +378,7 @@ where
         let (nx, nu, nd, nh, ns) = self.dims();
         let n = self.layout.horizon;
         let nz = z.len();
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let x = &z[..nx];
         let sigma = &z[sigma_start..sigma_start + ns];
         let (mut ub, mut sb) = (Buf::new(), Buf::new());
@@ -480,7 +457,7 @@ where
         if k >= self.layout.horizon {
             return;
         }
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let (mut ub, mut sb) = (Buf::new(), Buf::new());
         let (x, u, sigma) = self.split(k, z, &mut ub, &mut sb);
         let d = &p[po.dbar..po.dbar + nd];
@@ -527,7 +504,7 @@ where
         let mut cost = self.model.stage_cost.stage_cost(x, u, x_ref, u_ref);
         if self.layout.variables[k].has_sigma {
             // phi = Tr(H M Sigma) = sum_ij (H M)_ij Sigma_ji
-            let po = param_offsets(nx, nd);
+            let po = StageParameters::new(nx, nd);
             let sigma = &z[nx + nu..];
             let h = &self.cost_hessians[k * nx * nx..(k + 1) * nx * nx];
             for i in 0..nx {
@@ -750,7 +727,7 @@ where
         };
         let max_block = core.blocks.iter().map(Vec::len).max().unwrap_or(0);
         let max_rows = nh + nx + core.layout.ns;
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let zp = max_block + po.len;
         let scratch = Scratch {
             work: Work::new(nx, nu, nd, nh, n + 1),
@@ -982,7 +959,7 @@ where
         let c = &self.core;
         let l = &c.layout;
         let (nx, nd) = (l.nx, l.nd);
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let mut p = Buf::new();
         c.stage_params(k, &mut p);
         let block = c.blocks[k].clone();

@@ -17,12 +17,15 @@
 //!   hand-coded sparse derivatives and a banded KKT structure, for benchmarks.
 //! - [`robot`]: the robot's robust NMPC NLP along its figure-eight (the shipped
 //!   scenario's data), for the cold-start tests.
+//! - [`hand_coded`]: HS071 and a banded chain with hand-coded derivatives, free of
+//!   allocations (warm starts, allocation counts, the final KKT system).
 //! - [`check`]: finite-difference and structure checks of any [`Nlp`].
 //!
 //! Nothing here depends on the solver. Built only with the crate's `test-support` feature.
 
 pub mod ad;
 pub mod check;
+pub mod hand_coded;
 pub mod hs;
 pub mod ocp;
 pub mod outcome;

@@ -36,7 +36,6 @@
 
 use std::time::Instant;
 
-use super::final_system::FinalSystem;
 use super::kkt::{KktMatrix, NONE, inf_norm};
 use super::linear_solver::FactorOutcome;
 use super::problem::{INFINITE_BOUND, Nlp};
@@ -49,6 +48,8 @@ mod inertia;
 mod iterate;
 mod line_search;
 mod restoration;
+
+pub(crate) use restoration::{RestoStructure, restoration};
 
 use barrier::ADAPT_NUM_REFS;
 use direction::KAPPA_D;
@@ -329,9 +330,10 @@ fn structural_pairs(
 }
 
 impl Ipm {
-    /// The final KKT system for the current structure and bounds: its pivot pairs match
-    /// the free variables without finite bounds with equality rows (`final_system`).
-    pub fn final_system(&self) -> FinalSystem {
+    /// The pivot pairing of the final KKT system for the current structure and bounds:
+    /// per free variable whether it has no finite bound, per active row whether its
+    /// bounds are equal ([`super::solver::FinalKkt`]).
+    pub fn final_pairing(&self) -> (Vec<bool>, Vec<bool>) {
         let unbounded: Vec<bool> = self
             .xf
             .iter()
@@ -342,7 +344,7 @@ impl Ipm {
             .iter()
             .map(|&i| equal_bounds(self.g_l_full[i], self.g_u_full[i]))
             .collect();
-        FinalSystem::new(&self.kkt, self.nf, &unbounded, &equality)
+        (unbounded, equality)
     }
 
     /// Builds the workspace from explicit structure data. Bounds only classify

@@ -53,8 +53,9 @@ use rnmpc_model::{Dynamics, InequalityConstraints, Scalar, StageCost, TerminalCo
 use smallvec::SmallVec;
 
 use super::closed_form::{Dims, DimsKernel, closed_loop, dot, matmul, mult, split_model_outputs};
-use super::{Buf, Core, RobustOcp, guarded_sqrt, param_offsets};
+use super::{Buf, Core, RobustOcp, guarded_sqrt};
 use crate::ocp::config::Margin;
+use crate::ocp::layout::StageParameters;
 
 /// Stack buffers sized for the robot, so that a call does not allocate (larger models
 /// spill to the heap): small vectors and matrices, the model's outputs (27 numbers) and
@@ -138,7 +139,7 @@ where
         let l = &self.layout;
         let (nx, nu, nd, ns) = (dims.nx(), dims.nu(), dims.nd(), l.ns);
         let n = l.horizon;
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let np = po.len;
         let v = &l.variables[k];
         let block = &self.blocks[k];
@@ -198,7 +199,7 @@ where
     ) {
         let l = &self.layout;
         let (nx, nd, nh) = (dims.nx(), dims.nd(), l.nh);
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let np = po.len;
         let a_s = po.sigma;
         let v = &l.variables[k];
@@ -334,7 +335,7 @@ where
         let l = &self.layout;
         let (nx, nu, nd) = (dims.nx(), dims.nu(), dims.nd());
         let (nh, ns) = (l.nh, l.ns);
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let np = po.len;
         let ny = nx + nu;
         let robust = l.robust();
@@ -676,7 +677,7 @@ where
         let l = &self.layout;
         let p = l.theta.len();
         let (nx, nd, nh, ns) = (dims.nx(), dims.nd(), l.nh, l.ns);
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let np = po.len;
         // `M` (from `po.m` on) has no second derivative with any parameter
         let paired = po.m;

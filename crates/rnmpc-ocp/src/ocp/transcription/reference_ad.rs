@@ -35,7 +35,7 @@ where
     fn eval<S: Scalar>(&self, z: &[S], out: &mut [S]) {
         let c = self.core;
         let (nx, nu, nd, _, _) = c.dims();
-        let po = param_offsets(nx, nd);
+        let po = StageParameters::new(nx, nd);
         let (x, u) = (&z[..nx], &z[nx..nx + nu]);
         let d: Buf<S> = self.params[po.dbar..po.dbar + nd]
             .iter()

@@ -39,7 +39,7 @@ where
         x[..nx].copy_from_slice(&c.state);
         if l.robust() {
             // Sigma along the guess: Sigma_{k+1} = A Sigma A' + B Lambda B'.
-            let po = param_offsets(nx, nd);
+            let po = StageParameters::new(nx, nd);
             let mut p = Buf::new();
             let mut sigma: Buf<f64> = SmallVec::from_elem(0.0, l.ns);
             let mut next: Buf<f64> = SmallVec::from_elem(0.0, l.ns);

@@ -48,7 +48,7 @@ fn jet_passes_equal_dual_passes_and_the_cache_follows_the_inputs() {
         let y: Vec<f64> = (0..ny)
             .map(|i| 0.3 + 0.17 * i as f64 - 0.05 * k as f64)
             .collect();
-        let po = param_offsets(l.nx, l.nd);
+        let po = StageParameters::new(l.nx, l.nd);
         let dynamics = DynamicsOutputs {
             core: c,
             d: &p[po.dbar..po.dbar + l.nd],

@@ -1,7 +1,8 @@
 //! The shipped scenario: round trip, validation of every field, parse errors with position.
 
-use wmr_sim::scenario::{Feedback, ThetaSpec};
-use wmr_sim::{Scenario, ScenarioError};
+use rl_rnmpc::scenario::ThetaSpec;
+use rl_rnmpc::{Scenario, ScenarioError};
+use rnmpc_ocp::ocp::FeedbackGain;
 
 fn paper() -> Scenario {
     Scenario::paper().expect("the shipped scenario is valid")
@@ -39,6 +40,54 @@ fn the_shipped_file_round_trips_through_ron() {
     ))
     .unwrap();
     assert_eq!(disk, s);
+    // The file's `Lqr` is the LQR on the cost's weights, `Paper` the approximate Hessian.
+    assert_eq!(s.robust.feedback, s.lqr_feedback());
+    assert_eq!(
+        s.robust.feedback,
+        FeedbackGain::Lqr {
+            state_weights: vec![10.0, 10.0, 1.0],
+            input_weights: vec![1.0, 1.0],
+            terminal_weights: vec![10.0, 10.0, 1.0],
+        }
+    );
+    assert!(text.contains("feedback: Lqr"), "{text}");
+    assert!(text.contains("margin: Paper"), "{text}");
+    assert!(text.contains("hessian: Exact"), "{text}");
+    let paper_hessian = text.replace("hessian: Exact", "hessian: Paper");
+    let back = Scenario::from_ron_str(&paper_hessian, "<paper hessian>").unwrap();
+    assert_eq!(back.learning.hessian, rl_lstdq::HessianKind::Approximate);
+    assert!(back.to_ron_string().contains("hessian: Paper"));
+    let zero = text.replace("feedback: Lqr", "feedback: Zero");
+    let back = Scenario::from_ron_str(&zero, "<zero feedback>").unwrap();
+    assert_eq!(back.robust.feedback, FeedbackGain::Zero);
+    let constant = text.replace(
+        "feedback: Lqr",
+        "feedback: Constant((1.0, 2.0, 3.0, 4.0, 5.0, 6.0))",
+    );
+    let back = Scenario::from_ron_str(&constant, "<constant feedback>").unwrap();
+    assert_eq!(
+        back.robust.feedback,
+        FeedbackGain::Constant(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    );
+    assert_eq!(
+        Scenario::from_ron_str(&back.to_ron_string(), "<again>").unwrap(),
+        back
+    );
+}
+
+#[test]
+fn the_canonical_theta_follows_the_ocp_layout() {
+    let s = paper();
+    let layout = ThetaSpec::layout(s.horizon);
+    let v = s.theta.to_canonical();
+    assert_eq!(v.len(), layout.len());
+    assert_eq!(ThetaSpec::canonical_len(s.horizon), layout.len());
+    assert_eq!(&v[layout.m()..layout.m() + 9], &s.theta.m);
+    for k in 0..s.horizon {
+        assert_eq!(&v[layout.dbar(k)..layout.dbar(k) + 3], &s.theta.dbar[k]);
+        assert_eq!(v[layout.sigma(k + 1)], s.theta.sigma[k]);
+    }
+    assert_eq!(&v[layout.lambda()..layout.lambda() + 6], &s.theta.lambda);
 }
 
 /// A change to the shipped scenario that `validate` must reject.
@@ -114,9 +163,23 @@ fn each_invalid_field_gets_its_own_error() {
         ),
         ("robust.sqrt_eps", Box::new(|s| s.robust.sqrt_eps = 0.0)),
         (
+            "robust.feedback",
+            Box::new(|s| {
+                s.robust.feedback = FeedbackGain::Lqr {
+                    state_weights: vec![1.0; 3],
+                    input_weights: vec![1.0; 2],
+                    terminal_weights: vec![1.0; 3],
+                }
+            }),
+        ),
+        (
+            "robust.feedback.Constant",
+            Box::new(|s| s.robust.feedback = FeedbackGain::Constant(vec![0.0; 5])),
+        ),
+        (
             "robust.feedback.Constant[3]",
             Box::new(|s| {
-                s.robust.feedback = Feedback::Constant([0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0])
+                s.robust.feedback = FeedbackGain::Constant(vec![0.0, 0.0, 0.0, f64::NAN, 0.0, 0.0])
             }),
         ),
         ("noise.std_d1", Box::new(|s| s.noise.std_d1 = -0.2)),

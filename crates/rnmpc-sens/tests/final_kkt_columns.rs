@@ -1,13 +1,12 @@
-//! `Solver::solve_kkt_columns`: many right-hand sides of the final KKT system at once
+//! `FinalSystem::solve_columns`: many right-hand sides of the final KKT system at once
 //! agree with one-column solves and with the exact matrix, on HS071, a banded chain with
 //! a fixed variable and a dense QP (a dense factor through the same row kernels); bad
 //! lengths are errors. The Schur complement of sparse columns is `B'` times their
-//! solution.
+//! solution. One solve gives a parametric sensitivity that central differences confirm.
 
-mod solver_common;
-
-use rnmpc_ocp::nlp::{EvalResult, Nlp, Settings, Solver, SolverError};
-use solver_common::{Chain, Hs071};
+use rnmpc_ocp::nlp::{EvalResult, Nlp, Settings, Solver, SolverError, Status};
+use rnmpc_ocp::test_problems::hand_coded::{Chain, Hs071};
+use rnmpc_sens::FinalSystem;
 
 /// `min 1/2 x' Q x - c' x  s.t.  sum x = 1, x >= 0`, `Q = I + 0.01 (1 1')` (dense).
 struct DenseQp {
@@ -100,6 +99,7 @@ impl Nlp for DenseQp {
 /// Solves `problem`, then `nc` right-hand sides at once and one by one; checks that they
 /// agree and that `K v = b` with the exposed matrix. Returns the worst backward error.
 fn check<P: Nlp>(name: &str, problem: &mut P, nc: usize) -> f64 {
+    let mut fs = FinalSystem::new();
     let mut solver = Solver::new(&*problem, Settings::default()).unwrap();
     assert!(
         solver.solve(problem, None).unwrap().status.is_success(),
@@ -113,15 +113,15 @@ fn check<P: Nlp>(name: &str, problem: &mut P, nc: usize) -> f64 {
         .map(|t| ((t * 5 % 13) as f64 - 6.0) * 0.1)
         .collect();
     let (mut x, mut g) = (bx.clone(), bg.clone());
-    let worst = solver
-        .solve_kkt_columns(&mut x, &mut g, nc, 1e-14)
+    let worst = fs
+        .solve_columns(&mut solver, &mut x, &mut g, nc, 1e-14)
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     assert!(worst < 1e-12, "{name}: backward error {worst}");
     for c in 0..nc {
         let mut cx: Vec<f64> = (0..n).map(|j| bx[j * nc + c]).collect();
         let mut cg: Vec<f64> = (0..m).map(|i| bg[i * nc + c]).collect();
         let (b_x, b_g) = (cx.clone(), cg.clone());
-        let e = solver.solve_kkt(&mut cx, &mut cg).unwrap();
+        let e = fs.solve(&mut solver, &mut cx, &mut cg).unwrap();
         assert!(e < 1e-12, "{name}: column {c}: backward error {e}");
         let scale = cx.iter().chain(&cg).fold(1.0f64, |a, v| a.max(v.abs()));
         for j in 0..n {
@@ -132,7 +132,7 @@ fn check<P: Nlp>(name: &str, problem: &mut P, nc: usize) -> f64 {
             let d = (cg[i] - g[i * nc + c]).abs();
             assert!(d <= 1e-10 * scale, "{name}: dlambda[{i}] column {c}: {d}");
         }
-        let k = solver.final_kkt_matrix().unwrap();
+        let k = solver.final_kkt().unwrap().matrix;
         let nf = k.free_variables.len();
         let mut v = vec![0.0; k.dim];
         let mut b = vec![0.0; k.dim];
@@ -167,37 +167,42 @@ fn columns_agree_with_single_solves_and_the_matrix() {
 #[test]
 fn bad_lengths_and_zero_columns() {
     let mut p = Hs071::default();
+    let mut fs = FinalSystem::new();
     let mut solver = Solver::new(&p, Settings::default()).unwrap();
     solver.solve(&mut p, None).unwrap();
     assert!(matches!(
-        solver.solve_kkt_columns(&mut [0.0; 7], &mut [0.0; 4], 2, 1e-14),
+        fs.solve_columns(&mut solver, &mut [0.0; 7], &mut [0.0; 4], 2, 1e-14),
         Err(SolverError::DimensionMismatch { what: "r_x", .. })
     ));
     assert!(matches!(
-        solver.solve_kkt_columns(&mut [0.0; 8], &mut [0.0; 3], 2, 1e-14),
+        fs.solve_columns(&mut solver, &mut [0.0; 8], &mut [0.0; 3], 2, 1e-14),
         Err(SolverError::DimensionMismatch { what: "r_g", .. })
     ));
     assert_eq!(
-        solver.solve_kkt_columns(&mut [], &mut [], 0, 1e-14),
+        fs.solve_columns(&mut solver, &mut [], &mut [], 0, 1e-14),
         Ok(0.0)
     );
     // a zero right-hand side has the zero solution
     let (mut x, mut g) = (vec![0.0; 8], vec![0.0; 4]);
-    assert_eq!(solver.solve_kkt_columns(&mut x, &mut g, 2, 1e-14), Ok(0.0));
+    assert_eq!(
+        fs.solve_columns(&mut solver, &mut x, &mut g, 2, 1e-14),
+        Ok(0.0)
+    );
     assert!(x.iter().chain(&g).all(|v| *v == 0.0));
     // refactorising changes nothing
-    solver.factor_final_kkt().unwrap();
+    fs.factor(&mut solver).unwrap();
     let (mut x1, mut g1) = (vec![1.0; 4], vec![1.0; 2]);
     let (mut x2, mut g2) = (vec![1.0; 4], vec![1.0; 2]);
-    solver.solve_kkt(&mut x1, &mut g1).unwrap();
-    solver.factor_final_kkt().unwrap();
-    solver.solve_kkt(&mut x2, &mut g2).unwrap();
+    fs.solve(&mut solver, &mut x1, &mut g1).unwrap();
+    fs.factor(&mut solver).unwrap();
+    fs.solve(&mut solver, &mut x2, &mut g2).unwrap();
     assert_eq!((x1, g1), (x2, g2));
 }
 
-/// `Solver::kkt_schur_complement` is `B' X` with `X` the columns' solution, exactly
+/// `FinalSystem::schur_complement` is `B' X` with `X` the columns' solution, exactly
 /// symmetric, with a small check; duplicates are summed.
 fn check_schur<P: Nlp>(name: &str, problem: &mut P, nc: usize) {
+    let mut fs = FinalSystem::new();
     let mut solver = Solver::new(&*problem, Settings::default()).unwrap();
     assert!(
         solver.solve(problem, None).unwrap().status.is_success(),
@@ -227,7 +232,8 @@ fn check_schur<P: Nlp>(name: &str, problem: &mut P, nc: usize) {
     bx[0] += 0.25;
     tx.push((0, 0, 0.25));
     let (mut x, mut g) = (bx.clone(), bg.clone());
-    solver.solve_kkt_columns(&mut x, &mut g, nc, 1e-14).unwrap();
+    fs.solve_columns(&mut solver, &mut x, &mut g, nc, 1e-14)
+        .unwrap();
     let mut reference = vec![0.0; nc * nc];
     for a in 0..nc {
         for b in 0..nc {
@@ -238,14 +244,14 @@ fn check_schur<P: Nlp>(name: &str, problem: &mut P, nc: usize) {
     // With a limit, the factor's growth may already say no (then `out` is untouched);
     // without one, the complement is computed.
     let mut out = vec![f64::NAN; nc * nc];
-    let predicted = solver
-        .kkt_schur_complement(&tx, &tg, nc, &mut out, 1e-10)
+    let predicted = fs
+        .schur_complement(&mut solver, &tx, &tg, nc, &mut out, 1e-10)
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     if predicted > 1e-10 {
         assert!(out.iter().all(|v| v.is_nan()), "{name}: out written");
     }
-    let check = solver
-        .kkt_schur_complement(&tx, &tg, nc, &mut out, f64::INFINITY)
+    let check = fs
+        .schur_complement(&mut solver, &tx, &tg, nc, &mut out, f64::INFINITY)
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     eprintln!("{name}: growth route {predicted:.1e}, check {check:.1e}");
     // Where the growth passes, the check is small; where it does not (HS071's final
@@ -274,15 +280,16 @@ fn schur_complement_is_b_transpose_times_the_columns() {
 #[test]
 fn schur_complement_rejects_bad_input() {
     let mut p = Hs071::default();
+    let mut fs = FinalSystem::new();
     let mut solver = Solver::new(&p, Settings::default()).unwrap();
     solver.solve(&mut p, None).unwrap();
     let mut out = vec![0.0; 4];
     assert!(matches!(
-        solver.kkt_schur_complement(&[], &[], 2, &mut [0.0; 3], 1e-10),
+        fs.schur_complement(&mut solver, &[], &[], 2, &mut [0.0; 3], 1e-10),
         Err(SolverError::DimensionMismatch { what: "out", .. })
     ));
     assert!(matches!(
-        solver.kkt_schur_complement(&[(4, 0, 1.0)], &[], 2, &mut out, 1e-10),
+        fs.schur_complement(&mut solver, &[(4, 0, 1.0)], &[], 2, &mut out, 1e-10),
         Err(SolverError::ColumnEntryOutOfRange {
             what: "b_x",
             entry: 0,
@@ -291,7 +298,14 @@ fn schur_complement_rejects_bad_input() {
         })
     ));
     assert!(matches!(
-        solver.kkt_schur_complement(&[], &[(0, 0, 1.0), (1, 2, 1.0)], 2, &mut out, 1e-10),
+        fs.schur_complement(
+            &mut solver,
+            &[],
+            &[(0, 0, 1.0), (1, 2, 1.0)],
+            2,
+            &mut out,
+            1e-10
+        ),
         Err(SolverError::ColumnEntryOutOfRange {
             what: "b_g",
             entry: 1,
@@ -302,12 +316,59 @@ fn schur_complement_rejects_bad_input() {
     // no entries: the zero matrix; no columns: nothing
     let mut out = vec![f64::NAN; 4];
     assert_eq!(
-        solver.kkt_schur_complement(&[], &[], 2, &mut out, f64::INFINITY),
+        fs.schur_complement(&mut solver, &[], &[], 2, &mut out, f64::INFINITY),
         Ok(0.0)
     );
     assert!(out.iter().all(|v| *v == 0.0));
     assert_eq!(
-        solver.kkt_schur_complement(&[], &[], 0, &mut [], 1e-10),
+        fs.schur_complement(&mut solver, &[], &[], 0, &mut [], 1e-10),
         Ok(0.0)
     );
+}
+
+#[test]
+fn final_kkt_system_gives_parametric_sensitivities() {
+    // d x*/d b of  sum x_i^2 = 40 + b  by one KKT solve, against central differences.
+    let settings = Settings {
+        tol: 1e-11,
+        ..Settings::default()
+    };
+    let mut p = Hs071::default();
+    let mut solver = Solver::new(&p, settings).unwrap();
+    let mut fs = FinalSystem::new();
+    solver.solve(&mut p, None).unwrap();
+    let mut rx = vec![0.0; 4];
+    let mut rg = vec![0.0, 1.0];
+    let rel = fs.solve(&mut solver, &mut rx, &mut rg).unwrap();
+    assert!(rel < 1e-13, "relative residual {rel}");
+    // the exposed matrix reproduces the right-hand side
+    {
+        let k = solver.final_kkt().unwrap().matrix;
+        assert_eq!(k.dim, 6);
+        let mut v = vec![0.0; k.dim];
+        for (t, &j) in k.free_variables.iter().enumerate() {
+            v[t] = rx[j];
+        }
+        for (t, &i) in k.active_rows.iter().enumerate() {
+            v[k.free_variables.len() + t] = rg[i];
+        }
+        let mut out = vec![0.0; k.dim];
+        k.multiply(&v, &mut out);
+        let expect = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        for t in 0..k.dim {
+            assert!((out[t] - expect[t]).abs() < 1e-12, "K v = {out:?}");
+        }
+    }
+    let h = 1e-5;
+    let mut xs = [[0.0; 4]; 2];
+    for (s, sign) in [(0, 1.0), (1, -1.0)] {
+        p.eq_shift = sign * h;
+        let sol = solver.solve(&mut p, None).unwrap();
+        assert_eq!(sol.status, Status::Solved);
+        xs[s].copy_from_slice(&sol.x);
+    }
+    for j in 0..4 {
+        let fd = (xs[0][j] - xs[1][j]) / (2.0 * h);
+        assert!((fd - rx[j]).abs() < 1e-4, "dx[{j}]: fd {fd} kkt {}", rx[j]);
+    }
 }
