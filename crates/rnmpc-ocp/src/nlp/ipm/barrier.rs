@@ -222,24 +222,20 @@ impl Ipm {
         let ap = self.ftb_primal(1.0, &self.dx, &self.ds);
         let ad = self.ftb_dual(1.0);
         let mut c = 0.0;
-        for j in 0..self.nf {
-            if self.hl[j] {
-                c += (self.x[j] + ap * self.dx[j] - self.xl[j]) * (self.zl[j] + ad * self.dzl[j]);
-            }
-            if self.hu[j] {
-                c += (self.xu[j] - self.x[j] - ap * self.dx[j]) * (self.zu[j] + ad * self.dzu[j]);
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] {
-                c += (self.s[k] + ap * self.ds[k] - self.dl[k]) * (self.vl[k] + ad * self.dvl[k]);
-            }
-            if self.hdu[k] {
-                c += (self.du[k] - self.s[k] - ap * self.ds[k]) * (self.vu[k] + ad * self.dvu[k]);
-            }
-        }
+        self.stepped_bound_products(ap, ad, |p| c += p);
         let mu_aff = (c / self.n_bounds as f64).max(0.0);
         Some((mu_aff / avg).powi(3).min(SIGMA_MAX))
+    }
+
+    /// Calls `each` with the complementarity product of every finite bound, variables
+    /// first, after the primal step `ap` and the dual step `ad` along the direction.
+    pub(super) fn stepped_bound_products(&self, ap: f64, ad: f64, mut each: impl FnMut(f64)) {
+        let (zl, zu) = ((&self.zl[..], &self.dzl[..]), (&self.zu[..], &self.dzu[..]));
+        self.xb
+            .stepped_products((&self.x, &self.dx, ap), zl, zu, ad, &mut each);
+        let (vl, vu) = ((&self.vl[..], &self.dvl[..]), (&self.vu[..], &self.dvu[..]));
+        self.sb
+            .stepped_products((&self.s, &self.ds, ap), vl, vu, ad, &mut each);
     }
 
     /// Copies the current direction into an oracle buffer.
@@ -288,23 +284,7 @@ impl Ipm {
         let ap = self.ftb_primal(self.tau, &self.dx, &self.ds);
         let ad = self.ftb_dual(self.tau);
         let mut compl = 0.0;
-        let mut sq = |v: f64| compl += v * v;
-        for j in 0..nf {
-            if self.hl[j] {
-                sq((self.x[j] + ap * self.dx[j] - self.xl[j]) * (self.zl[j] + ad * self.dzl[j]));
-            }
-            if self.hu[j] {
-                sq((self.xu[j] - self.x[j] - ap * self.dx[j]) * (self.zu[j] + ad * self.dzu[j]));
-            }
-        }
-        for k in 0..ma {
-            if self.hdl[k] {
-                sq((self.s[k] + ap * self.ds[k] - self.dl[k]) * (self.vl[k] + ad * self.dvl[k]));
-            }
-            if self.hdu[k] {
-                sq((self.du[k] - self.s[k] - ap * self.ds[k]) * (self.vu[k] + ad * self.dvu[k]));
-            }
-        }
+        self.stepped_bound_products(ap, ad, |p| compl += p * p);
         let n_ineq = self.is_eq.iter().filter(|e| !**e).count();
         let n_d = (nf + n_ineq).max(1) as f64;
         let n_p = ma.max(1) as f64;

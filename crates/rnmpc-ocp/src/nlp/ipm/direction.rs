@@ -48,30 +48,22 @@ impl Ipm {
             }
         }
         for j in 0..self.nf {
-            let mut d = dw;
-            if use_sigma {
-                if self.hl[j] {
-                    d += self.zl[j] / (self.x[j] - self.xl[j]);
-                }
-                if self.hu[j] {
-                    d += self.zu[j] / (self.xu[j] - self.x[j]);
-                }
-            }
+            let d = if use_sigma {
+                self.xb.add_sigma(j, self.x[j], self.zl[j], self.zu[j], dw)
+            } else {
+                dw
+            };
             kkt.values[kkt.diag_slot[j]] += d;
         }
         for k in 0..self.ma {
             let dk = if self.is_eq[k] {
                 0.0
             } else {
-                let mut sig = 0.0;
-                if use_sigma {
-                    if self.hdl[k] {
-                        sig += self.vl[k] / (self.s[k] - self.dl[k]);
-                    }
-                    if self.hdu[k] {
-                        sig += self.vu[k] / (self.du[k] - self.s[k]);
-                    }
-                }
+                let sig = if use_sigma {
+                    self.sb.add_sigma(k, self.s[k], self.vl[k], self.vu[k], 0.0)
+                } else {
+                    0.0
+                };
                 1.0 / (sig + dw)
             };
             self.dfac[k] = dk;
@@ -161,20 +153,8 @@ impl Ipm {
     pub(super) fn compute_direction(&mut self, mu: f64, set: &Settings, inexact: bool) -> bool {
         let kd = KAPPA_D * mu;
         for j in 0..self.nf {
-            let mut r = self.grad[j] + self.jty[j];
-            if self.hl[j] {
-                r -= mu / (self.x[j] - self.xl[j]);
-                if !self.hu[j] {
-                    r += kd;
-                }
-            }
-            if self.hu[j] {
-                r += mu / (self.xu[j] - self.x[j]);
-                if !self.hl[j] {
-                    r -= kd;
-                }
-            }
-            self.rx[j] = -r;
+            let g = self.grad[j] + self.jty[j];
+            self.rx[j] = -self.xb.barrier_slope(j, self.x[j], mu, kd, g);
         }
         for k in 0..self.ma {
             self.rg[k] = -self.cres[k];
@@ -182,20 +162,7 @@ impl Ipm {
             if self.is_eq[k] {
                 continue;
             }
-            let mut r = -self.y[k];
-            if self.hdl[k] {
-                r -= mu / (self.s[k] - self.dl[k]);
-                if !self.hdu[k] {
-                    r += kd;
-                }
-            }
-            if self.hdu[k] {
-                r += mu / (self.du[k] - self.s[k]);
-                if !self.hdl[k] {
-                    r -= kd;
-                }
-            }
-            self.rs[k] = -r;
+            self.rs[k] = -self.sb.barrier_slope(k, self.s[k], mu, kd, -self.y[k]);
         }
         if inexact {
             if !self.solve_full_inexact() {
@@ -220,34 +187,17 @@ impl Ipm {
         true
     }
 
+    /// The bound multipliers' steps of the primal step `(dx, ds)` ([`BoundSet::multiplier_steps`]).
     pub(super) fn bound_mult_steps(&mut self, mu: f64) {
-        for j in 0..self.nf {
-            self.dzl[j] = if self.hl[j] {
-                let sl = self.x[j] - self.xl[j];
-                mu / sl - self.zl[j] - self.zl[j] / sl * self.dx[j]
-            } else {
-                0.0
-            };
-            self.dzu[j] = if self.hu[j] {
-                let su = self.xu[j] - self.x[j];
-                mu / su - self.zu[j] + self.zu[j] / su * self.dx[j]
-            } else {
-                0.0
-            };
-        }
-        for k in 0..self.ma {
-            self.dvl[k] = if self.hdl[k] {
-                let sl = self.s[k] - self.dl[k];
-                mu / sl - self.vl[k] - self.vl[k] / sl * self.ds[k]
-            } else {
-                0.0
-            };
-            self.dvu[k] = if self.hdu[k] {
-                let su = self.du[k] - self.s[k];
-                mu / su - self.vu[k] + self.vu[k] / su * self.ds[k]
-            } else {
-                0.0
-            };
-        }
+        let (zl, zu) = (
+            (&self.zl[..], &mut self.dzl[..]),
+            (&self.zu[..], &mut self.dzu[..]),
+        );
+        self.xb.multiplier_steps(&self.x, &self.dx, zl, zu, mu);
+        let (vl, vu) = (
+            (&self.vl[..], &mut self.dvl[..]),
+            (&self.vu[..], &mut self.dvu[..]),
+        );
+        self.sb.multiplier_steps(&self.s, &self.ds, vl, vu, mu);
     }
 }

@@ -68,7 +68,7 @@ impl Ipm {
         };
         for (k, &i) in self.act.iter().enumerate() {
             c[k] = if self.is_eq[k] {
-                g[i] - self.dl[k]
+                g[i] - self.sb.lower[k]
             } else {
                 g[i] - s[k]
             };
@@ -129,7 +129,7 @@ impl Ipm {
     pub fn refresh_cres(&mut self) {
         for (k, &i) in self.act.iter().enumerate() {
             self.cres[k] = if self.is_eq[k] {
-                self.g_full[i] - self.dl[k]
+                self.g_full[i] - self.sb.lower[k]
             } else {
                 self.g_full[i] - self.s[k]
             };
@@ -151,9 +151,7 @@ impl Ipm {
             (set.bound_push, set.bound_frac)
         };
         for j in 0..self.nf {
-            self.x[j] = push_inside(
-                self.x[j], self.xl[j], self.xu[j], self.hl[j], self.hu[j], push, frac,
-            );
+            self.x[j] = self.xb.push_inside(j, self.x[j], push, frac);
         }
         if !(self.eval_f(prob, false) && self.eval_g(prob, false) && self.eval_derivs(prob)) {
             return Err(Status::InvalidNumber);
@@ -162,15 +160,7 @@ impl Ipm {
             self.s[k] = if self.is_eq[k] {
                 0.0
             } else {
-                push_inside(
-                    self.g_full[i],
-                    self.dl[k],
-                    self.du[k],
-                    self.hdl[k],
-                    self.hdu[k],
-                    push,
-                    frac,
-                )
+                self.sb.push_inside(k, self.g_full[i], push, frac)
             };
         }
         self.refresh_cres();
@@ -179,30 +169,10 @@ impl Ipm {
         // `mu-based` (z = mu_init / slack)
         let mu_based = set.bound_mult_init_method == BoundMultInitMethod::MuBased;
         let init = |slack: f64| if mu_based { set.mu_init / slack } else { b };
-        for j in 0..self.nf {
-            self.zl[j] = if self.hl[j] {
-                init(self.x[j] - self.xl[j])
-            } else {
-                0.0
-            };
-            self.zu[j] = if self.hu[j] {
-                init(self.xu[j] - self.x[j])
-            } else {
-                0.0
-            };
-        }
-        for k in 0..self.ma {
-            self.vl[k] = if self.hdl[k] {
-                init(self.s[k] - self.dl[k])
-            } else {
-                0.0
-            };
-            self.vu[k] = if self.hdu[k] {
-                init(self.du[k] - self.s[k])
-            } else {
-                0.0
-            };
-        }
+        self.xb
+            .init_multipliers(&self.x, &mut self.zl, &mut self.zu, init);
+        self.sb
+            .init_multipliers(&self.s, &mut self.vl, &mut self.vu, init);
         self.y.fill(0.0);
         if let Some((lam, z_l, z_u)) = warm {
             let cap = set.warm_start_mult_init_max;
@@ -210,19 +180,19 @@ impl Ipm {
             for (k, &i) in self.act.iter().enumerate() {
                 let yk = lam[i].clamp(-cap, cap);
                 self.y[k] = if yk.is_finite() { yk } else { 0.0 };
-                if self.hdl[k] {
+                if self.sb.has_lower[k] {
                     self.vl[k] = (-self.y[k]).max(pm);
                 }
-                if self.hdu[k] {
+                if self.sb.has_upper[k] {
                     self.vu[k] = self.y[k].max(pm);
                 }
             }
             for (jf, &j) in self.xf.iter().enumerate() {
-                if self.hl[jf] {
+                if self.xb.has_lower[jf] {
                     let v = z_l[j].min(cap);
                     self.zl[jf] = if v.is_finite() { v.max(pm) } else { b };
                 }
-                if self.hu[jf] {
+                if self.xb.has_upper[jf] {
                     let v = z_u[j].min(cap);
                     self.zu[jf] = if v.is_finite() { v.max(pm) } else { b };
                 }
@@ -308,24 +278,16 @@ impl Ipm {
         (dual, primal, compl, s_d, s_c)
     }
 
+    /// Calls `each` with the complementarity product `gap * z` of every finite bound at
+    /// the current iterate, variables first.
+    pub(super) fn bound_products(&self, mut each: impl FnMut(f64)) {
+        self.xb.products(&self.x, &self.zl, &self.zu, &mut each);
+        self.sb.products(&self.s, &self.vl, &self.vu, &mut each);
+    }
+
     pub(super) fn complementarity(&self, mu_c: f64) -> f64 {
         let mut c: f64 = 0.0;
-        for j in 0..self.nf {
-            if self.hl[j] {
-                c = c.max(((self.x[j] - self.xl[j]) * self.zl[j] - mu_c).abs());
-            }
-            if self.hu[j] {
-                c = c.max(((self.xu[j] - self.x[j]) * self.zu[j] - mu_c).abs());
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] {
-                c = c.max(((self.s[k] - self.dl[k]) * self.vl[k] - mu_c).abs());
-            }
-            if self.hdu[k] {
-                c = c.max(((self.du[k] - self.s[k]) * self.vu[k] - mu_c).abs());
-            }
-        }
+        self.bound_products(|p| c = c.max((p - mu_c).abs()));
         c
     }
 
@@ -334,22 +296,7 @@ impl Ipm {
             return 0.0;
         }
         let mut c = 0.0;
-        for j in 0..self.nf {
-            if self.hl[j] {
-                c += (self.x[j] - self.xl[j]) * self.zl[j];
-            }
-            if self.hu[j] {
-                c += (self.xu[j] - self.x[j]) * self.zu[j];
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] {
-                c += (self.s[k] - self.dl[k]) * self.vl[k];
-            }
-            if self.hdu[k] {
-                c += (self.du[k] - self.s[k]) * self.vu[k];
-            }
-        }
+        self.bound_products(|p| c += p);
         c / self.n_bounds as f64
     }
 
@@ -359,13 +306,13 @@ impl Ipm {
         for (k, &i) in self.act.iter().enumerate() {
             let g = self.g_full[i];
             if self.is_eq[k] {
-                v = v.max((g - self.dl[k]).abs());
+                v = v.max((g - self.sb.lower[k]).abs());
             } else {
-                if self.hdl[k] {
-                    v = v.max(self.dl[k] - g);
+                if self.sb.has_lower[k] {
+                    v = v.max(self.sb.lower[k] - g);
                 }
-                if self.hdu[k] {
-                    v = v.max(g - self.du[k]);
+                if self.sb.has_upper[k] {
+                    v = v.max(g - self.sb.upper[k]);
                 }
             }
         }

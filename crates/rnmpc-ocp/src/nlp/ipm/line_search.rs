@@ -43,38 +43,8 @@ impl Ipm {
     pub fn barrier(&self, f: f64, x: &[f64], s: &[f64], mu: f64) -> f64 {
         let mut phi = f;
         let kd = KAPPA_D * mu;
-        for j in 0..self.nf {
-            if self.hl[j] {
-                let sl = x[j] - self.xl[j];
-                phi -= mu * sl.ln();
-                if !self.hu[j] {
-                    phi += kd * sl;
-                }
-            }
-            if self.hu[j] {
-                let su = self.xu[j] - x[j];
-                phi -= mu * su.ln();
-                if !self.hl[j] {
-                    phi += kd * su;
-                }
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] {
-                let sl = s[k] - self.dl[k];
-                phi -= mu * sl.ln();
-                if !self.hdu[k] {
-                    phi += kd * sl;
-                }
-            }
-            if self.hdu[k] {
-                let su = self.du[k] - s[k];
-                phi -= mu * su.ln();
-                if !self.hdl[k] {
-                    phi += kd * su;
-                }
-            }
-        }
+        self.xb.add_barrier(&x[..self.nf], mu, kd, &mut phi);
+        self.sb.add_barrier(&s[..self.ma], mu, kd, &mut phi);
         if phi.is_nan() { f64::INFINITY } else { phi }
     }
 
@@ -82,89 +52,29 @@ impl Ipm {
         let kd = KAPPA_D * mu;
         let mut d = 0.0;
         for j in 0..self.nf {
-            let mut g = self.grad[j];
-            if self.hl[j] {
-                g -= mu / (self.x[j] - self.xl[j]);
-                if !self.hu[j] {
-                    g += kd;
-                }
-            }
-            if self.hu[j] {
-                g += mu / (self.xu[j] - self.x[j]);
-                if !self.hl[j] {
-                    g -= kd;
-                }
-            }
-            d += g * dx[j];
+            d += self.xb.barrier_slope(j, self.x[j], mu, kd, self.grad[j]) * dx[j];
         }
         for k in 0..self.ma {
             if self.is_eq[k] {
                 continue;
             }
-            let mut g = 0.0;
-            if self.hdl[k] {
-                g -= mu / (self.s[k] - self.dl[k]);
-                if !self.hdu[k] {
-                    g += kd;
-                }
-            }
-            if self.hdu[k] {
-                g += mu / (self.du[k] - self.s[k]);
-                if !self.hdl[k] {
-                    g -= kd;
-                }
-            }
-            d += g * ds[k];
+            d += self.sb.barrier_slope(k, self.s[k], mu, kd, 0.0) * ds[k];
         }
         d
     }
 
     /// Largest `alpha <= 1` keeping the primal slacks above `(1 - tau)` times their value.
     pub(super) fn ftb_primal(&self, tau: f64, dx: &[f64], ds: &[f64]) -> f64 {
-        let mut a: f64 = 1.0;
-        for j in 0..self.nf {
-            if self.hl[j] && dx[j] < 0.0 {
-                a = a.min(-tau * (self.x[j] - self.xl[j]) / dx[j]);
-            }
-            if self.hu[j] && dx[j] > 0.0 {
-                a = a.min(tau * (self.xu[j] - self.x[j]) / dx[j]);
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] && ds[k] < 0.0 {
-                a = a.min(-tau * (self.s[k] - self.dl[k]) / ds[k]);
-            }
-            if self.hdu[k] && ds[k] > 0.0 {
-                a = a.min(tau * (self.du[k] - self.s[k]) / ds[k]);
-            }
-        }
-        a
+        let a = self.xb.max_primal_step(&self.x, dx, tau, 1.0);
+        self.sb.max_primal_step(&self.s, ds, tau, a)
     }
 
     pub(super) fn ftb_dual(&self, tau: f64) -> f64 {
-        let mut a: f64 = 1.0;
-        let upd = |a: &mut f64, z: f64, dz: f64| {
-            if dz < 0.0 {
-                *a = a.min(-tau * z / dz);
-            }
-        };
-        for j in 0..self.nf {
-            if self.hl[j] {
-                upd(&mut a, self.zl[j], self.dzl[j]);
-            }
-            if self.hu[j] {
-                upd(&mut a, self.zu[j], self.dzu[j]);
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] {
-                upd(&mut a, self.vl[k], self.dvl[k]);
-            }
-            if self.hdu[k] {
-                upd(&mut a, self.vu[k], self.dvu[k]);
-            }
-        }
-        a
+        let a = self
+            .xb
+            .max_dual_step((&self.zl, &self.dzl), (&self.zu, &self.dzu), tau, 1.0);
+        self.sb
+            .max_dual_step((&self.vl, &self.dvl), (&self.vu, &self.dvu), tau, a)
     }
 
     /// True when `(theta, phi)` is not dominated by a filter entry.
@@ -375,29 +285,17 @@ impl Ipm {
         for k in 0..self.ma {
             self.y[k] += alpha * self.dy[k];
         }
-        let ks = set.kappa_sigma;
-        let mu = self.mu;
-        let safeguard = |z: f64, sl: f64| z.min(ks * mu / sl).max(mu / (ks * sl));
-        for j in 0..self.nf {
-            if self.hl[j] {
-                let z = self.zl[j] + alpha_du * self.dzl[j];
-                self.zl[j] = safeguard(z, self.x[j] - self.xl[j]);
-            }
-            if self.hu[j] {
-                let z = self.zu[j] + alpha_du * self.dzu[j];
-                self.zu[j] = safeguard(z, self.xu[j] - self.x[j]);
-            }
-        }
-        for k in 0..self.ma {
-            if self.hdl[k] {
-                let v = self.vl[k] + alpha_du * self.dvl[k];
-                self.vl[k] = safeguard(v, self.s[k] - self.dl[k]);
-            }
-            if self.hdu[k] {
-                let v = self.vu[k] + alpha_du * self.dvu[k];
-                self.vu[k] = safeguard(v, self.du[k] - self.s[k]);
-            }
-        }
+        let (ks, mu) = (set.kappa_sigma, self.mu);
+        let (zl, zu) = (
+            (&mut self.zl[..], &self.dzl[..]),
+            (&mut self.zu[..], &self.dzu[..]),
+        );
+        self.xb.step_multipliers(&self.x, zl, zu, alpha_du, mu, ks);
+        let (vl, vu) = (
+            (&mut self.vl[..], &self.dvl[..]),
+            (&mut self.vu[..], &self.dvu[..]),
+        );
+        self.sb.step_multipliers(&self.s, vl, vu, alpha_du, mu, ks);
         self.last_alpha_pr = alpha;
         self.last_alpha_du = alpha_du;
         self.last_ls = trials;

@@ -12,6 +12,10 @@
 //!
 //! One iteration ([`Ipm::run`], in this file) reads, part by part:
 //!
+//! 0. [`bounds`]: the bounds of the free variables and of the slacks, one
+//!    [`BoundSet`] type each, with every loop over the finite bounds
+//!    (barrier terms and slopes, fraction to the boundary, multiplier steps and the
+//!    complementarity products);
 //! 1. [`iterate`]: the iterate `(x, s, y, z_l, z_u, v_l, v_u)`, the problem's functions
 //!    and derivatives evaluated at it, its initialisation, and the optimality errors
 //!    (scaled dual infeasibility, primal infeasibility, complementarity) that stop the
@@ -25,7 +29,7 @@
 //!    `delta_w`, `delta_c`, and the verdicts on structural degeneracy);
 //! 5. [`line_search`]: the fraction-to-the-boundary rule, the filter line search on
 //!    `(theta, phi)` with the second-order correction, and the step's acceptance;
-//! 6. [`restoration`]: what the restoration phase ([`super::resto`]) needs of this
+//! 6. [`restoration`](mod@restoration): what the restoration phase ([`super::resto`]) needs of this
 //!    iterate: the test of a restored point against the outer filter, and the return to
 //!    the outer problem.
 //!
@@ -43,6 +47,7 @@ use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPa
 use super::types::{IterationInfo, IterationObserver, SolverError, Statistics, Status};
 
 mod barrier;
+mod bounds;
 mod direction;
 mod inertia;
 mod iterate;
@@ -52,6 +57,7 @@ mod restoration;
 pub(crate) use restoration::{RestoStructure, restoration};
 
 use barrier::ADAPT_NUM_REFS;
+use bounds::BoundSet;
 use direction::KAPPA_D;
 use inertia::Degeneracy;
 
@@ -157,19 +163,15 @@ pub(crate) struct Ipm {
     pub x_u_full: Vec<f64>,
     pub g_l_full: Vec<f64>,
     pub g_u_full: Vec<f64>,
-    pub xl: Vec<f64>,
-    pub xu: Vec<f64>,
-    pub hl: Vec<bool>,
-    pub hu: Vec<bool>,
+    /// Bounds of the free variables.
+    pub xb: BoundSet,
     pub is_eq: Vec<bool>,
     /// `(free variable, active row)` pairs pivoted together (1x1 or 2x2): a variable
     /// without bounds and without a Hessian diagonal entry, and an equality row through
     /// it ([`structural_pairs`]). Part of the classification of the workspace.
     pub pivot_pairs: Vec<(usize, usize)>,
-    pub dl: Vec<f64>,
-    pub du: Vec<f64>,
-    pub hdl: Vec<bool>,
-    pub hdu: Vec<bool>,
+    /// Bounds of the slacks of the active rows (none on equality rows).
+    pub sb: BoundSet,
     n_bounds: usize,
     pub jac_k: Vec<usize>,
     pub jac_j: Vec<usize>,
@@ -261,26 +263,6 @@ fn finite_bound(v: f64) -> bool {
 /// Two equal finite bounds: a fixed variable, or an equality row.
 fn equal_bounds(l: f64, u: f64) -> bool {
     finite_bound(l) && finite_bound(u) && l == u
-}
-
-/// Pushes `v` strictly inside `[l, u]` (IPOPT's bound_push / bound_frac rule).
-fn push_inside(v: f64, l: f64, u: f64, hl: bool, hu: bool, push: f64, frac: f64) -> f64 {
-    match (hl, hu) {
-        (true, true) => {
-            let pl = (push * l.abs().max(1.0)).min(frac * (u - l));
-            let pu = (push * u.abs().max(1.0)).min(frac * (u - l));
-            let lo = l + pl;
-            let hi = u - pu;
-            if lo >= hi {
-                0.5 * (l + u)
-            } else {
-                v.clamp(lo, hi)
-            }
-        }
-        (true, false) => v.max(l + push * l.abs().max(1.0)),
-        (false, true) => v.min(u - push * u.abs().max(1.0)),
-        (false, false) => v,
-    }
 }
 
 /// Pairs `(j, k)` of a free variable `j` whose diagonal of the KKT matrix is
@@ -441,16 +423,10 @@ impl Ipm {
             x_u_full: x_u.to_vec(),
             g_l_full: g_l.to_vec(),
             g_u_full: g_u.to_vec(),
-            xl: z(nf),
-            xu: z(nf),
-            hl: vec![false; nf],
-            hu: vec![false; nf],
+            xb: BoundSet::new(nf),
             is_eq: vec![false; ma],
             pivot_pairs,
-            dl: z(ma),
-            du: z(ma),
-            hdl: vec![false; ma],
-            hdu: vec![false; ma],
+            sb: BoundSet::new(ma),
             n_bounds: 0,
             jac_k,
             jac_j,
@@ -551,25 +527,22 @@ impl Ipm {
         self.x_u_full.copy_from_slice(x_u);
         self.g_l_full.copy_from_slice(g_l);
         self.g_u_full.copy_from_slice(g_u);
-        let mut nb = 0;
         for (jf, &j) in self.xf.iter().enumerate() {
-            self.hl[jf] = finite_bound(x_l[j]);
-            self.hu[jf] = finite_bound(x_u[j]);
-            self.xl[jf] = x_l[j];
-            self.xu[jf] = x_u[j];
-            nb += self.hl[jf] as usize + self.hu[jf] as usize;
+            self.xb.has_lower[jf] = finite_bound(x_l[j]);
+            self.xb.has_upper[jf] = finite_bound(x_u[j]);
+            self.xb.lower[jf] = x_l[j];
+            self.xb.upper[jf] = x_u[j];
         }
         for (k, &i) in self.act.iter().enumerate() {
             let (l, u) = (g_l[i], g_u[i]);
             let eq = equal_bounds(l, u);
             self.is_eq[k] = eq;
-            self.hdl[k] = !eq && finite_bound(l);
-            self.hdu[k] = !eq && finite_bound(u);
-            self.dl[k] = l;
-            self.du[k] = u;
-            nb += self.hdl[k] as usize + self.hdu[k] as usize;
+            self.sb.has_lower[k] = !eq && finite_bound(l);
+            self.sb.has_upper[k] = !eq && finite_bound(u);
+            self.sb.lower[k] = l;
+            self.sb.upper[k] = u;
         }
-        self.n_bounds = nb;
+        self.n_bounds = self.xb.count() + self.sb.count();
         for j in 0..self.n {
             if self.col_free[j] == NONE {
                 self.x_full[j] = x_l[j];

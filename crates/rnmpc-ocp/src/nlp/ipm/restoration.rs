@@ -2,7 +2,7 @@
 //! test of a restored point (IPOPT's `RestoFilterConvergenceCheck`: acceptable to the
 //! outer filter and reducing the original infeasibility by `required_infeasibility_reduction`),
 //! the move to it with least-squares equality multipliers, and the reset of the outer
-//! line search's memory afterwards; and the phase's driver ([`restoration`]): the
+//! line search's memory afterwards; and the phase's driver ([`restoration()`]): the
 //! restoration problem's starting point from the outer iterate (IPOPT's
 //! `RestoIterateInitializer`), its run, and the return to the outer iterate.
 
@@ -48,31 +48,16 @@ impl Ipm {
     /// `bound_mult_reset_threshold` all of them are reset to 1.
     pub fn accept_restored_point(&mut self, x: &[f64], s: &[f64], set: &Settings) {
         let mu = self.mu;
-        let step = |z: f64, old: f64, new: f64| (mu - z * new) / old;
-        for j in 0..self.nf {
-            self.dzl[j] = if self.hl[j] {
-                step(self.zl[j], self.x[j] - self.xl[j], x[j] - self.xl[j])
-            } else {
-                0.0
-            };
-            self.dzu[j] = if self.hu[j] {
-                step(self.zu[j], self.xu[j] - self.x[j], self.xu[j] - x[j])
-            } else {
-                0.0
-            };
-        }
-        for k in 0..self.ma {
-            self.dvl[k] = if self.hdl[k] {
-                step(self.vl[k], self.s[k] - self.dl[k], s[k] - self.dl[k])
-            } else {
-                0.0
-            };
-            self.dvu[k] = if self.hdu[k] {
-                step(self.vu[k], self.du[k] - self.s[k], self.du[k] - s[k])
-            } else {
-                0.0
-            };
-        }
+        let (zl, zu) = (
+            (&self.zl[..], &mut self.dzl[..]),
+            (&self.zu[..], &mut self.dzu[..]),
+        );
+        self.xb.restored_steps(&self.x, x, zl, zu, mu);
+        let (vl, vu) = (
+            (&self.vl[..], &mut self.dvl[..]),
+            (&self.vu[..], &mut self.dvu[..]),
+        );
+        self.sb.restored_steps(&self.s, s, vl, vu, mu);
         let alpha = self.ftb_dual(self.tau);
         let mut zmax: f64 = 0.0;
         for j in 0..self.nf {
@@ -86,14 +71,11 @@ impl Ipm {
             zmax = zmax.max(self.vl[k]).max(self.vu[k]);
         }
         if zmax > set.bound_mult_reset_threshold || zmax.is_nan() {
-            for j in 0..self.nf {
-                self.zl[j] = if self.hl[j] { 1.0 } else { 0.0 };
-                self.zu[j] = if self.hu[j] { 1.0 } else { 0.0 };
-            }
-            for k in 0..self.ma {
-                self.vl[k] = if self.hdl[k] { 1.0 } else { 0.0 };
-                self.vu[k] = if self.hdu[k] { 1.0 } else { 0.0 };
-            }
+            // Every multiplier of a finite bound back to 1.
+            self.xb
+                .init_multipliers(&self.x, &mut self.zl, &mut self.zu, |_| 1.0);
+            self.sb
+                .init_multipliers(&self.s, &mut self.vl, &mut self.vu, |_| 1.0);
         }
         self.x.copy_from_slice(x);
         self.s.copy_from_slice(s);
