@@ -913,6 +913,12 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
     let _ = writeln!(meta, "std_d2={}", scenario.noise.std_d2);
     let _ = writeln!(meta, "margin={:?}", scenario.robust.margin);
     let _ = writeln!(meta, "lap_steps={}", scenario.reference.lap_steps);
+    let layout = crate::scenario::ThetaSpec::layout(scenario.horizon);
+    let _ = writeln!(
+        meta,
+        "theta_layout={} {} {}",
+        layout.nx, layout.nd, layout.horizon
+    );
     let _ = writeln!(meta, "version={}", env!("CARGO_PKG_VERSION"));
     write(&options.out.join("meta.txt"), &meta)?;
     let mut text = format!(

@@ -3,6 +3,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use rnmpc_ocp::ocp::ThetaLayout;
+
 /// A CSV file with a header row; cells are kept as text.
 #[derive(Debug, Clone)]
 pub struct Table {
@@ -213,17 +215,42 @@ impl StudyData {
             .collect()
     }
 
-    /// The names of theta's entries, canonical order.
-    pub fn theta_names(&self) -> Vec<String> {
-        self.theta.rows().iter().map(|r| r[1].clone()).collect()
+    /// Theta's canonical layout, from `meta.txt`'s `theta_layout = nx nd horizon`.
+    pub fn layout(&self) -> Result<ThetaLayout, String> {
+        let value = self
+            .meta
+            .get("theta_layout")
+            .ok_or("meta.txt has no theta_layout (written by an older study: rerun it)")?;
+        let parts: Vec<usize> = value
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("meta.txt: theta_layout = {value:?}: {e}"))?;
+        let [nx, nd, horizon] = parts[..] else {
+            return Err(format!(
+                "meta.txt: theta_layout = {value:?}: want three numbers (nx nd horizon)"
+            ));
+        };
+        let layout = ThetaLayout { nx, nd, horizon };
+        let rows = self.theta.rows().len();
+        if rows != layout.len() {
+            return Err(format!(
+                "theta.csv has {rows} entries, theta_layout = {value:?} has {}",
+                layout.len()
+            ));
+        }
+        Ok(layout)
+    }
+
+    /// The names of theta's entries, canonical order ([`ThetaLayout::name`]).
+    pub fn theta_names(&self) -> Result<Vec<String>, String> {
+        let layout = self.layout()?;
+        Ok((0..layout.len()).map(|i| layout.name(i)).collect())
     }
 
     /// The horizon `N` (the number of `sigma_k`).
-    pub fn horizon(&self) -> usize {
-        self.theta_names()
-            .iter()
-            .filter(|n| n.starts_with("sigma_"))
-            .count()
+    pub fn horizon(&self) -> Result<usize, String> {
+        Ok(self.layout()?.horizon)
     }
 
     /// A meta value as a number.

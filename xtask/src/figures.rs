@@ -615,7 +615,7 @@ fn cost(d: &StudyData) -> Result<Figure, String> {
 fn theta_history(d: &StudyData) -> Result<(Vec<f64>, Vec<Vec<f64>>), String> {
     let u = &d.updates;
     let rows = d.update_rows(d.first_seed(), &d.default_method())?;
-    let names = d.theta_names();
+    let names = d.theta_names()?;
     let initial: Vec<f64> = (0..d.theta.rows().len())
         .map(|r| d.theta.num(r, 2))
         .collect();
@@ -686,7 +686,7 @@ fn entries_panel(
     title: &str,
 ) -> Result<(Panel, String, Vec<f64>), String> {
     let (updates, thetas) = theta_history(d)?;
-    let names = d.theta_names();
+    let names = d.theta_names()?;
     let idx = indices(&names, prefix);
     let mut p = Panel::new(title, "update", "value");
     entry_lines(
@@ -718,9 +718,9 @@ fn m(d: &StudyData) -> Result<Figure, String> {
 /// final values per stage.
 fn dbar(d: &StudyData) -> Result<Figure, String> {
     let (updates, thetas) = theta_history(d)?;
-    let names = d.theta_names();
+    let names = d.theta_names()?;
     let idx = indices(&names, "dbar_");
-    let n = d.horizon();
+    let n = d.horizon()?;
     let mut panels = Vec::new();
     for (c, comp) in ["d_a (speed)", "d_b (heading via speed)", "d_c (heading)"]
         .iter()
@@ -778,7 +778,7 @@ fn dbar(d: &StudyData) -> Result<Figure, String> {
 /// Fig. sigma.
 fn sigma(d: &StudyData) -> Result<Figure, String> {
     let (updates, thetas) = theta_history(d)?;
-    let names = d.theta_names();
+    let names = d.theta_names()?;
     let idx = indices(&names, "sigma_");
     let n = idx.len();
     let mut a = Panel::new(
@@ -826,7 +826,7 @@ fn lambda(d: &StudyData) -> Result<Figure, String> {
         "Lambda_",
         "Lambda against the updates (dashed: the plant's covariance of (d1, d2, d2))",
     )?;
-    let names = d.theta_names();
+    let names = d.theta_names()?;
     let idx = indices(&names, "Lambda_");
     let (s1, s2) = (
         d.meta_num("std_d1").unwrap_or(f64::NAN),

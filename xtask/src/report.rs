@@ -229,7 +229,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
     }
 
     // The learned theta of the first seed and the default learner.
-    let names = d.theta_names();
+    let names = d.theta_names()?;
     let u = &d.updates;
     let method = d.default_method();
     let rows = d.update_rows(d.first_seed(), &method)?;
@@ -276,7 +276,7 @@ pub fn write(d: &StudyData, setup: &Setup) -> Result<String, String> {
         };
         let _ = writeln!(r, "    [{:>10.4e} {:>10.4e} {:>10.4e}]", e(0), e(1), e(2));
     }
-    let n = d.horizon();
+    let n = d.horizon()?;
     let _ = writeln!(
         r,
         "\n| stage k | dbar_k (d_a, d_b, d_c) | sigma_k initial | sigma_k learned |\n|---|---|---|---|"
