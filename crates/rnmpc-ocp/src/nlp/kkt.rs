@@ -44,14 +44,6 @@ pub(crate) struct KktMatrix<S: LinearSolver = Ldlt> {
     factored: bool,
     resid: Vec<f64>,
     corr: Vec<f64>,
-    /// Values of the matrix used for residuals when `use_ref` is set (the factor may
-    /// then belong to a slightly regularised copy).
-    pub ref_values: Vec<f64>,
-    /// Compute refinement residuals with `ref_values` instead of `values`.
-    pub use_ref: bool,
-    /// Use the componentwise backward error (final KKT system) instead of the normwise
-    /// one (Newton steps) in [`KktMatrix::solve_refined`].
-    pub componentwise: bool,
 }
 
 impl<S: LinearSolver> std::fmt::Debug for KktMatrix<S> {
@@ -186,9 +178,6 @@ impl<S: LinearSolver> KktMatrix<S> {
             factored: false,
             resid: vec![0.0; dim],
             corr: vec![0.0; dim],
-            ref_values: vec![0.0; nnz],
-            use_ref: false,
-            componentwise: false,
         })
     }
 
@@ -200,19 +189,6 @@ impl<S: LinearSolver> KktMatrix<S> {
     /// Number of stored entries of the factor.
     pub fn factor_nnz(&self) -> usize {
         self.factor.factor_nnz()
-    }
-
-    /// Makes the current values the reference matrix of the refinement and subtracts
-    /// `eps` from the diagonal entries `first..dim` of the values to be factorised (the
-    /// static regularisation of the constraint block, see the module docs).
-    pub fn regularize_constraint_block(&mut self, first: usize, eps: f64) {
-        self.ref_values.copy_from_slice(&self.values);
-        self.use_ref = true;
-        if eps > 0.0 {
-            for i in first..self.dim {
-                self.values[self.diag_slot[i]] -= eps;
-            }
-        }
     }
 
     /// Numeric factorisation of the current values, and the inertia.
@@ -242,10 +218,8 @@ impl<S: LinearSolver> KktMatrix<S> {
     }
 
     /// Solves `K x = b` (x overwrites `sol`) with up to `max_steps` refinement steps,
-    /// stopping when the backward error is at most `rel_tol` or stagnates: componentwise,
-    /// `max_i |b - K x|_i / (|b|_i + (|K| |x|)_i)`, when `componentwise` is set (the final
-    /// KKT system), normwise `||b - K x|| / (||b|| + || |K| |x| ||)` otherwise. `K` is
-    /// `ref_values` when `use_ref` is set, else the factorised `values`.
+    /// stopping when the normwise backward error `||b - K x|| / (||b|| + || |K| |x| ||)`
+    /// is at most `rel_tol` or stagnates.
     /// Returns that backward error (`inf` when the factor is unusable).
     pub fn solve_refined(
         &mut self,
@@ -264,42 +238,26 @@ impl<S: LinearSolver> KktMatrix<S> {
         for step in 0..=max_steps {
             let mut resid = std::mem::take(&mut self.resid);
             let mut denom = std::mem::take(&mut self.corr);
-            {
-                let vals = if self.use_ref {
-                    &self.ref_values
-                } else {
-                    &self.values
-                };
-                sym_lower_mul_with_abs(
-                    &self.col_ptr,
-                    &self.row_idx,
-                    vals,
-                    sol,
-                    &mut resid,
-                    &mut denom,
-                );
-            }
-            rel = 0.0;
+            sym_lower_mul_with_abs(
+                &self.col_ptr,
+                &self.row_idx,
+                &self.values,
+                sol,
+                &mut resid,
+                &mut denom,
+            );
             let (mut r_max, mut b_max, mut kx_max) = (0.0f64, 0.0f64, 0.0f64);
             for i in 0..resid.len() {
                 let r = rhs[i] - resid[i];
                 resid[i] = r;
-                let d = rhs[i].abs() + denom[i];
-                let e = if d > 0.0 { r.abs() / d } else { r.abs() };
-                if e > rel || e.is_nan() {
-                    rel = e;
-                }
                 r_max = r_max.max(r.abs());
                 b_max = b_max.max(rhs[i].abs());
                 kx_max = kx_max.max(denom[i]);
             }
-            if !self.componentwise {
-                // normwise backward error for the iteration's Newton systems
-                let d = b_max + kx_max;
-                rel = if d > 0.0 { r_max / d } else { r_max };
-                if resid.iter().any(|v| v.is_nan()) {
-                    rel = f64::NAN;
-                }
+            let d = b_max + kx_max;
+            rel = if d > 0.0 { r_max / d } else { r_max };
+            if resid.iter().any(|v| v.is_nan()) {
+                rel = f64::NAN;
             }
             if !rel.is_finite() {
                 self.resid = resid;

@@ -168,9 +168,9 @@ impl std::fmt::Debug for Solver {
         f.debug_struct("Solver")
             .field("n", &self.n)
             .field("m", &self.m)
-            .field("kkt_dim", &self.outer.kkt.dim)
-            .field("kkt_nnz", &self.outer.kkt.nnz())
-            .field("factor_nnz", &self.outer.kkt.factor_nnz())
+            .field("kkt_dim", &self.outer.kkt_size().0)
+            .field("kkt_nnz", &self.outer.kkt_size().1)
+            .field("factor_nnz", &self.outer.kkt_size().2)
             .finish()
     }
 }
@@ -273,7 +273,7 @@ impl Solver {
         let (mut resto, rjr, rjc, rhr, rhc) = RestoData::new(
             n,
             m,
-            &outer.row_act,
+            outer.row_act(),
             &jac_rows,
             &jac_cols,
             &hess_rows,
@@ -408,7 +408,7 @@ impl Solver {
         let (mut resto, rjr, rjc, rhr, rhc) = RestoData::new(
             self.n,
             self.m,
-            &self.outer.row_act,
+            self.outer.row_act(),
             &self.jac_rows,
             &self.jac_cols,
             &self.hess_rows,
@@ -542,8 +542,6 @@ impl Solver {
             self.rebuild()?;
         }
         self.final_kkt = FinalState::Unavailable;
-        self.outer.kkt.use_ref = false;
-        self.outer.kkt.componentwise = false;
         self.outer
             .set_bounds(&self.x_l, &self.x_u, &self.g_l, &self.g_u);
         self.resto
@@ -555,25 +553,14 @@ impl Solver {
             &self.resto.g_l,
             &self.resto.g_u,
         );
-        self.inner.is_resto = true;
-        self.outer.is_resto = false;
-        self.outer.stats = Statistics::default();
-        self.inner.stats = Statistics::default();
+        self.inner.begin_solve(true);
+        self.outer.begin_solve(false);
 
         // initial primal point
-        match warm_start {
-            Some(w) => self.outer.x_full.copy_from_slice(&w.x),
-            None => problem.initial_point(&mut self.outer.x_full),
-        }
-        for j in 0..self.n {
-            if self.outer.col_free[j] == NONE {
-                self.outer.x_full[j] = self.x_l[j];
-            }
-        }
-        for (jf, &j) in self.outer.xf.iter().enumerate() {
-            let v = self.outer.x_full[j];
-            self.outer.x[jf] = if v.is_finite() { v } else { 0.0 };
-        }
+        self.outer.set_start(|x| match warm_start {
+            Some(w) => x.copy_from_slice(&w.x),
+            None => problem.initial_point(x),
+        });
         let warm_duals = match warm_start {
             Some(w) if self.settings.warm_start_init_point => {
                 Some((&w.lambda[..], &w.z_l[..], &w.z_u[..]))
@@ -630,7 +617,7 @@ impl Solver {
         };
         let iterations = ctx.iter;
         // final KKT system needs the Hessian at the final iterate
-        let finite = self.outer.x.iter().all(|v| v.is_finite()) && self.outer.f.is_finite();
+        let finite = self.outer.finite_iterate();
         if !self.settings.final_kkt {
             self.final_kkt = FinalState::NotRequested;
         } else if finite && status != Status::InvalidNumber && self.outer.evaluate_hessian(prob) {
@@ -641,48 +628,11 @@ impl Solver {
     }
 
     fn fill_solution(&mut self, status: Status, iterations: usize, start: Instant) {
-        let o = &mut self.outer;
-        o.load_full(false);
         let sol = &mut self.solution;
+        self.outer
+            .write_solution(sol, &self.jac_rows, &self.jac_cols);
         sol.status = status;
-        sol.x.copy_from_slice(&o.x_full);
-        sol.objective = o.f;
-        sol.g.copy_from_slice(&o.g_full);
-        sol.lambda.fill(0.0);
-        for (k, &i) in o.act.iter().enumerate() {
-            sol.lambda[i] = o.y[k];
-        }
-        sol.z_l.fill(0.0);
-        sol.z_u.fill(0.0);
-        for (jf, &j) in o.xf.iter().enumerate() {
-            sol.z_l[j] = o.zl[jf];
-            sol.z_u[j] = o.zu[jf];
-        }
-        // fixed variables: multipliers closing grad f + J' lambda - z_l + z_u = 0
-        if o.nf < o.n {
-            for j in 0..o.n {
-                if o.col_free[j] == NONE {
-                    sol.z_l[j] = o.grad_full[j];
-                }
-            }
-            for p in 0..self.jac_rows.len() {
-                let j = self.jac_cols[p];
-                if o.col_free[j] == NONE {
-                    sol.z_l[j] += o.jac_vals[p] * sol.lambda[self.jac_rows[p]];
-                }
-            }
-            for j in 0..o.n {
-                if o.col_free[j] == NONE {
-                    let r = sol.z_l[j];
-                    sol.z_l[j] = r.max(0.0);
-                    sol.z_u[j] = (-r).max(0.0);
-                }
-            }
-        }
-        sol.mu = o.mu;
-        sol.constr_viol = o.constr_viol();
-        sol.dual_inf = o.dual_inf();
-        let (a, b) = (o.stats, self.inner.stats);
+        let (a, b) = (self.outer.statistics(), self.inner.statistics());
         let mut st = Statistics {
             iterations,
             restoration_iterations: b.iterations,
@@ -710,20 +660,20 @@ impl Solver {
     }
 
     fn final_view(&self, version: u64) -> FinalKkt<'_> {
-        let o = &self.outer;
+        let o = self.outer.final_matrix();
         FinalKkt {
             matrix: KktMatrixRef {
-                dim: o.kkt.dim,
-                col_ptr: &o.kkt.col_ptr,
-                row_idx: &o.kkt.row_idx,
-                values: &o.kkt.ref_values,
-                free_variables: &o.xf,
-                active_rows: &o.act,
+                dim: o.dim,
+                col_ptr: o.col_ptr,
+                row_idx: o.row_idx,
+                values: o.values,
+                free_variables: o.free_variables,
+                active_rows: o.active_rows,
             },
             n_variables: self.n,
             n_constraints: self.m,
-            free_index: &o.col_free,
-            active_index: &o.row_act,
+            free_index: o.free_index,
+            active_index: o.active_index,
             unbounded: &self.final_unbounded,
             equality: &self.final_equality,
             structure: self.structure,
@@ -750,10 +700,7 @@ impl Solver {
             }
             FinalState::Assembled(version) => version,
             FinalState::Pending => {
-                let o = &mut self.outer;
-                o.assemble(true, true, 0.0, 0.0);
-                // The exact values into `ref_values` (no regularisation here).
-                o.kkt.regularize_constraint_block(o.nf, 0.0);
+                self.outer.assemble_exact_kkt();
                 let version = next_stamp();
                 self.final_kkt = FinalState::Assembled(version);
                 version

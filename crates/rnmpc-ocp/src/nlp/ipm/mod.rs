@@ -33,10 +33,14 @@
 //!    iterate: the test of a restored point against the outer filter, and the return to
 //!    the outer problem.
 //!
+//! 7. [`solution`]: what the driver ([`super::Solver`]) sets and reads of the workspace:
+//!    the start, the solution in the problem's numbering, the exact final KKT matrix.
+//!
 //! The workspace [`Ipm`] holds the classification of variables and rows (free and fixed
 //! variables, active rows, equality rows, pivot pairs), the KKT matrix and every vector
 //! of the iteration, allocated once per problem structure: a warm solve allocates
-//! nothing.
+//! nothing. Its fields are private to this module and its parts; the driver goes
+//! through methods.
 
 use std::time::Instant;
 
@@ -53,6 +57,7 @@ mod inertia;
 mod iterate;
 mod line_search;
 mod restoration;
+mod solution;
 
 pub(crate) use restoration::{RestoStructure, restoration};
 
@@ -151,50 +156,50 @@ pub(crate) enum RunEnd {
 /// Workspace and iterate of the interior-point method for one problem structure.
 #[derive(Debug)]
 pub(crate) struct Ipm {
-    pub n: usize,
-    pub m: usize,
-    pub nf: usize,
-    pub ma: usize,
-    pub xf: Vec<usize>,
-    pub act: Vec<usize>,
-    pub col_free: Vec<usize>,
-    pub row_act: Vec<usize>,
-    pub x_l_full: Vec<f64>,
-    pub x_u_full: Vec<f64>,
-    pub g_l_full: Vec<f64>,
-    pub g_u_full: Vec<f64>,
+    n: usize,
+    m: usize,
+    nf: usize,
+    ma: usize,
+    xf: Vec<usize>,
+    act: Vec<usize>,
+    col_free: Vec<usize>,
+    row_act: Vec<usize>,
+    x_l_full: Vec<f64>,
+    x_u_full: Vec<f64>,
+    g_l_full: Vec<f64>,
+    g_u_full: Vec<f64>,
     /// Bounds of the free variables.
-    pub xb: BoundSet,
-    pub is_eq: Vec<bool>,
+    xb: BoundSet,
+    is_eq: Vec<bool>,
     /// `(free variable, active row)` pairs pivoted together (1x1 or 2x2): a variable
     /// without bounds and without a Hessian diagonal entry, and an equality row through
     /// it ([`structural_pairs`]). Part of the classification of the workspace.
-    pub pivot_pairs: Vec<(usize, usize)>,
+    pivot_pairs: Vec<(usize, usize)>,
     /// Bounds of the slacks of the active rows (none on equality rows).
-    pub sb: BoundSet,
+    sb: BoundSet,
     n_bounds: usize,
-    pub jac_k: Vec<usize>,
-    pub jac_j: Vec<usize>,
-    pub kkt: KktMatrix,
+    jac_k: Vec<usize>,
+    jac_j: Vec<usize>,
+    kkt: KktMatrix,
     // evaluations
-    pub x_full: Vec<f64>,
-    pub lam_full: Vec<f64>,
-    pub f: f64,
-    pub grad_full: Vec<f64>,
-    pub g_full: Vec<f64>,
-    pub jac_vals: Vec<f64>,
-    pub hess_vals: Vec<f64>,
-    pub grad: Vec<f64>,
-    pub cres: Vec<f64>,
+    x_full: Vec<f64>,
+    lam_full: Vec<f64>,
+    f: f64,
+    grad_full: Vec<f64>,
+    g_full: Vec<f64>,
+    jac_vals: Vec<f64>,
+    hess_vals: Vec<f64>,
+    grad: Vec<f64>,
+    cres: Vec<f64>,
     jty: Vec<f64>,
     // iterate
-    pub x: Vec<f64>,
-    pub s: Vec<f64>,
-    pub y: Vec<f64>,
-    pub zl: Vec<f64>,
-    pub zu: Vec<f64>,
-    pub vl: Vec<f64>,
-    pub vu: Vec<f64>,
+    x: Vec<f64>,
+    s: Vec<f64>,
+    y: Vec<f64>,
+    zl: Vec<f64>,
+    zu: Vec<f64>,
+    vl: Vec<f64>,
+    vu: Vec<f64>,
     // trial
     x_t: Vec<f64>,
     s_t: Vec<f64>,
@@ -224,8 +229,8 @@ pub(crate) struct Ipm {
     rhs: Vec<f64>,
     sol: Vec<f64>,
     // algorithmic state
-    pub filter: Vec<(f64, f64)>,
-    pub mu: f64,
+    filter: Vec<(f64, f64)>,
+    mu: f64,
     tau: f64,
     tau_min: f64,
     dw_last: f64,
@@ -252,8 +257,8 @@ pub(crate) struct Ipm {
     last_d_norm: f64,
     last_ls: usize,
     last_soc: bool,
-    pub is_resto: bool,
-    pub stats: Statistics,
+    is_resto: bool,
+    stats: Statistics,
 }
 
 fn finite_bound(v: f64) -> bool {
