@@ -28,6 +28,15 @@ const ADAPT_RED_FACT: f64 = 0.9999;
 const ADAPT_MONO_INIT_FACTOR: f64 = 0.8;
 /// IPOPT's `sigma_max`: the largest centring parameter an oracle may return.
 const SIGMA_MAX: f64 = 100.0;
+/// IPOPT's `mu_min` default: the adaptive update's floor of `mu` when no `mu_target`
+/// is set, unless half the tolerances (`MU_MIN_TOL_FRACTION`) is smaller.
+const MU_MIN: f64 = 1e-11;
+/// The fraction of `min(tol, compl_inf_tol)` that bounds the adaptive floor of `mu`
+/// (IPOPT's `mu_min` rule in its adaptive update).
+const MU_MIN_TOL_FRACTION: f64 = 0.5;
+/// The smallest step below `sigma = 1` of the quality function's slope test, which
+/// decides the search interval (IPOPT's quality-function oracle).
+const SLOPE_STEP_MIN: f64 = 1e-4;
 
 /// The optimality errors of the current iterate that an update reads: the unscaled dual
 /// and primal infeasibilities and the scalings `s_d`, `s_c` of the optimality error.
@@ -203,7 +212,7 @@ impl Ipm {
         let floor = if set.mu_target > 0.0 {
             set.mu_target
         } else {
-            1e-11f64.min(0.5 * set.tol.min(set.compl_inf_tol))
+            MU_MIN.min(MU_MIN_TOL_FRACTION * set.tol.min(set.compl_inf_tol))
         };
         let Some(sigma) = oracle.sigma(self, set, avg, floor) else {
             return false;
@@ -331,7 +340,7 @@ impl Ipm {
         }
         let c2: f64 = self.cres.iter().map(|v| v * v).sum();
         let q1 = self.quality(1.0, lag2, c2);
-        let s1m = 1.0 - SECTION_TOL.max(1e-4);
+        let s1m = 1.0 - SECTION_TOL.max(SLOPE_STEP_MIN);
         let q1m = self.quality(s1m, lag2, c2);
         let (lo, hi) = if q1m > q1 {
             (1.0, SIGMA_MAX.min(self.mu_max / avg))
@@ -342,6 +351,7 @@ impl Ipm {
         if lo >= hi {
             return Some(lo.min(hi).max(0.0));
         }
+        // The golden-section ratio.
         let g = 0.5 * (5f64.sqrt() - 1.0);
         let (mut a, mut b) = (lo, hi);
         let mut m1 = b - g * (b - a);

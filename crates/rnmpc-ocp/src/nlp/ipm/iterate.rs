@@ -18,6 +18,15 @@ const S_MAX: f64 = 100.0;
 /// IPOPT's `mu_max_fact`: the adaptive barrier parameter is at most this times the
 /// average complementarity of the starting point.
 const MU_MAX_FACT: f64 = 1e3;
+/// IPOPT's `theta_max_fact` (Waechter and Biegler 2006): the filter's
+/// upper limit on the constraint violation is this times `max(1, theta_0)`.
+const THETA_MAX_FACT: f64 = 1e4;
+/// IPOPT's `theta_min_fact`: below this times `max(1, theta_0)` the switching condition
+/// may accept an f-type step.
+const THETA_MIN_FACT: f64 = 1e-4;
+/// IPOPT's `mu_max` default, the adaptive update's cap until the starting point sets it
+/// to `MU_MAX_FACT` times the average complementarity.
+pub(super) const MU_MAX_DEFAULT: f64 = 1e5;
 
 impl Ipm {
     /// Writes the current (or trial) free variables into `x_full`.
@@ -347,8 +356,8 @@ impl Ipm {
         self.dw_cur = 0.0;
         self.dc_cur = 0.0;
         let th = self.theta();
-        self.theta_max = 1e4 * th.max(1.0);
-        self.theta_min = 1e-4 * th.max(1.0);
+        self.theta_max = THETA_MAX_FACT * th.max(1.0);
+        self.theta_min = THETA_MIN_FACT * th.max(1.0);
         self.acceptable_count = 0;
         self.free_mode = true;
         self.n_refs = 0;

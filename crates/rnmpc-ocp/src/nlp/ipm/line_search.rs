@@ -37,6 +37,13 @@ const OBJ_MAX_INC: f64 = 5.0;
 /// IPOPT's `tiny_step_tol` as a multiple of the machine epsilon: a step smaller than this
 /// (relative to the iterate) is taken in full without the filter.
 const TINY_STEP_EPS_MULTIPLE: f64 = 10.0;
+/// A tiny step counts only at a nearly feasible point: `theta` at most this, or
+/// `TINY_STEP_VIOL_FRACTION` of `constr_viol_tol` when that is larger (this
+/// implementation's choice: a step that is tiny far from feasibility is left to the
+/// restoration phase).
+const TINY_STEP_THETA: f64 = 1e-8;
+/// See `TINY_STEP_THETA`.
+const TINY_STEP_VIOL_FRACTION: f64 = 1e-2;
 
 impl Ipm {
     /// Barrier objective `phi_mu` at the given free-variable point and slacks.
@@ -185,7 +192,7 @@ impl Ipm {
             rel = rel.max(self.ds[k].abs() / (1.0 + self.s[k].abs()));
         }
         let tiny = rel < TINY_STEP_EPS_MULTIPLE * f64::EPSILON
-            && theta <= 1e-8_f64.max(set.constr_viol_tol * 1e-2);
+            && theta <= TINY_STEP_THETA.max(TINY_STEP_VIOL_FRACTION * set.constr_viol_tol);
         let mut alpha = alpha_max;
         let mut trials = 0usize;
         let mut used_soc = false;

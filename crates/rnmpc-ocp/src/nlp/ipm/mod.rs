@@ -495,7 +495,7 @@ impl Ipm {
             free_mode: true,
             refs: [0.0; ADAPT_NUM_REFS],
             n_refs: 0,
-            mu_max: 1e5,
+            mu_max: iterate::MU_MAX_DEFAULT,
             tiny_steps: 0,
             force_mu_decrease: false,
             last_alpha_pr: 0.0,

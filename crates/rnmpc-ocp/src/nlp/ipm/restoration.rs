@@ -9,6 +9,15 @@
 use super::*;
 use crate::nlp::resto::{RestoData, RestoNlp};
 
+/// The restoration phase's barrier parameter, `max(mu, ||c||_inf)`, is at most this
+/// (this implementation's cap: a very infeasible start does not get a barrier parameter
+/// that flattens the feasibility problem).
+const RESTO_MU_MAX: f64 = 1e3;
+/// The elastic variables `p`, `n` of the feasibility problem start at least this times
+/// `max(1, mu_r)` above zero (strictly inside their bounds, also where `p = c + n`
+/// cancels).
+const RESTO_SLACK_FLOOR: f64 = 1e-12;
+
 impl Ipm {
     /// Restoration success test (IPOPT's `RestoConvergenceCheck`): the original
     /// problem's point (the first `nf` free variables and the slacks of this restoration
@@ -140,7 +149,7 @@ pub(crate) fn restoration(
     for j in 0..data.n {
         data.d_r[j] = (1.0 / data.x_r[j].abs()).min(1.0);
     }
-    let mu_r = outer.mu.max(inf_norm(&outer.cres)).min(1e3);
+    let mu_r = outer.mu.max(inf_norm(&outer.cres)).min(RESTO_MU_MAX);
     data.zeta = mu_r.sqrt();
     let rho = data.rho;
     let nfo = outer.nf;
@@ -150,14 +159,14 @@ pub(crate) fn restoration(
         let c = outer.cres[k];
         let a = (mu_r - rho * c) / (2.0 * rho);
         let nn = a + (a * a + mu_r * c / (2.0 * rho)).sqrt();
-        let nn = nn.max(1e-12 * mu_r.max(1.0));
+        let nn = nn.max(RESTO_SLACK_FLOOR * mu_r.max(1.0));
         inner.x[nfo + k] = c + nn;
         inner.x[nfo + ma + k] = nn;
     }
     // p = c + n can underflow to 0 by cancellation: keep it strictly positive
     for k in 0..ma {
         if inner.x[nfo + k].is_nan() || inner.x[nfo + k] <= 0.0 {
-            inner.x[nfo + k] = 1e-12 * mu_r.max(1.0);
+            inner.x[nfo + k] = RESTO_SLACK_FLOOR * mu_r.max(1.0);
         }
     }
     inner.s.copy_from_slice(&outer.s);
