@@ -35,8 +35,6 @@ use rnmpc_model::ad::{
     ScalarFunction, StageCostFn, VectorFunction, gradient, hessian, hessian_masked, jacobian,
     jacobian_masked,
 };
-#[cfg(feature = "test-support")]
-use rnmpc_model::covariance::closed_loop_jacobians;
 use rnmpc_model::covariance::{
     packed_index, packed_len, propagate_covariance, propagate_with_next_state, unpack_symmetric,
 };
@@ -365,89 +363,6 @@ where
         let margin = self.tightening(k, x, u, sigma, p, &mut hv, &mut b, &mut q);
         for j in 0..nh {
             out[j] += margin * guarded_sqrt(q[j], self.config.sqrt_eps);
-        }
-    }
-
-    /// Writes the `Sigma_k` columns (block positions `sigma_start..`) of the stage rows'
-    /// Jacobian (row-major, `nz` columns) in closed form: the covariance rows are linear
-    /// in `Sigma`, `d(A Sigma A')_ij / dSigma_ab = A_ia A_jb + A_ib A_ja` (`A_ia A_ja` on
-    /// the diagonal); an obstacle row has `m r'(q) (b_a b_b)` (doubled off the diagonal),
-    /// `q = b' Sigma b`. Used by the AD reference Jacobian.
-    #[cfg(feature = "test-support")]
-    fn sigma_columns(&self, k: usize, z: &[f64], p: &[f64], sigma_start: usize, jac: &mut [f64]) {
-        let (nx, nu, nd, nh, ns) = self.dims();
-        let n = self.layout.horizon;
-        let nz = z.len();
-        let po = StageParameters::new(nx, nd);
-        let x = &z[..nx];
-        let sigma = &z[sigma_start..sigma_start + ns];
-        let (mut ub, mut sb) = (Buf::new(), Buf::new());
-        let (_, u, _) = self.split(k, z, &mut ub, &mut sb);
-        // Obstacle rows.
-        let mut hv: Buf<f64> = SmallVec::from_elem(0.0, nh);
-        let mut bs: Buf<f64> = SmallVec::from_elem(0.0, nh * nx);
-        let mut qs: Buf<f64> = SmallVec::from_elem(0.0, nh);
-        let margin = self.tightening(k, x, u, sigma, p, &mut hv, &mut bs, &mut qs);
-        let eps = self.config.sqrt_eps;
-        for j in 0..nh {
-            let (b, q) = (&bs[j * nx..(j + 1) * nx], qs[j]);
-            let dr = if q >= 0.0 {
-                0.5 / (q + eps).sqrt()
-            } else {
-                eps.sqrt() * (q / (2.0 * eps)).exp() / (2.0 * eps)
-            };
-            for a in 0..nx {
-                for c in a..nx {
-                    let mult = if a == c { 1.0 } else { 2.0 };
-                    jac[j * nz + sigma_start + packed_index(nx, a, c)] =
-                        margin * dr * mult * b[a] * b[c];
-                }
-            }
-        }
-        if k >= n {
-            return;
-        }
-        // Dynamics rows do not depend on Sigma.
-        for i in 0..nx {
-            for q in 0..ns {
-                jac[(nh + i) * nz + sigma_start + q] = 0.0;
-            }
-        }
-        // Covariance rows: -(A Sigma A').
-        let d = &p[po.dbar..po.dbar + nd];
-        let (mut xn, mut a, mut ju, mut jd): (Buf<f64>, Buf<f64>, Buf<f64>, Buf<f64>) = (
-            SmallVec::from_elem(0.0, nx),
-            SmallVec::from_elem(0.0, nx * nx),
-            SmallVec::from_elem(0.0, nx * nu),
-            SmallVec::from_elem(0.0, nx * nd),
-        );
-        self.model
-            .dynamics
-            .jacobians(x, u, d, &mut xn, &mut a, &mut ju, &mut jd);
-        // A = df/dx - df/du K, summed in this order (the closed loop near obstacle 3 is
-        // sensitive to its rounding, docs/ocp.md).
-        let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
-        for i in 0..nx {
-            for j in 0..nx {
-                a[i * nx + j] -= (0..nu)
-                    .map(|l| ju[i * nu + l] * gain[l * nx + j])
-                    .sum::<f64>();
-            }
-        }
-        for r in 0..nx {
-            for s2 in r..nx {
-                let row = nh + nx + packed_index(nx, r, s2);
-                for ia in 0..nx {
-                    for ib in ia..nx {
-                        let dv = if ia == ib {
-                            a[r * nx + ia] * a[s2 * nx + ia]
-                        } else {
-                            a[r * nx + ia] * a[s2 * nx + ib] + a[r * nx + ib] * a[s2 * nx + ia]
-                        };
-                        jac[row * nz + sigma_start + packed_index(nx, ia, ib)] = -dv;
-                    }
-                }
-            }
         }
     }
 

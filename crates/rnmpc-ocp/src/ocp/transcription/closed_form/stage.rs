@@ -19,8 +19,8 @@ where
     }
 
     /// The stage rows' Jacobian (row-major, `nz` columns) in closed form: the `(x, u)`
-    /// columns and the `Sigma` columns (the latter with `Core::sigma_columns`'s
-    /// arithmetic).
+    /// columns and the `Sigma` columns (the latter with the arithmetic of the AD
+    /// reference's `Core::sigma_columns`, `reference_ad.rs`).
     pub(in crate::ocp::transcription) fn rows_jacobian_y(
         &self,
         k: usize,
