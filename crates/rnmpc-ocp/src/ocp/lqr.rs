@@ -11,6 +11,12 @@
 //!
 //! gives the feedback `du = -K_k dx` of the covariance propagation. The gains are data of
 //! the OCP, computed once per MPC call, not functions of the decision variables.
+//!
+//! The `nu x nu` system of each stage is solved by a Cholesky factorisation written out
+//! here rather than `faer`'s: `faer`'s LLT rounds differently, which moves the robust
+//! NMPC's closed loop at the level of the solver's tolerance and with it every published
+//! number of the study (tried: the quick study then has one failed policy solve more on
+//! a learning seed).
 
 use rnmpc_model::Dynamics;
 
