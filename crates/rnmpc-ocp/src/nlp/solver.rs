@@ -660,20 +660,13 @@ impl Solver {
     }
 
     fn final_view(&self, version: u64) -> FinalKkt<'_> {
-        let o = self.outer.final_matrix();
+        let (matrix, free_index, active_index) = self.outer.final_matrix();
         FinalKkt {
-            matrix: KktMatrixRef {
-                dim: o.dim,
-                col_ptr: o.col_ptr,
-                row_idx: o.row_idx,
-                values: o.values,
-                free_variables: o.free_variables,
-                active_rows: o.active_rows,
-            },
+            matrix,
             n_variables: self.n,
             n_constraints: self.m,
-            free_index: o.free_index,
-            active_index: o.active_index,
+            free_index,
+            active_index,
             unbounded: &self.final_unbounded,
             equality: &self.final_equality,
             structure: self.structure,

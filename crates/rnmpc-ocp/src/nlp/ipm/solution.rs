@@ -5,29 +5,8 @@
 //! the final iterate for the sensitivities.
 
 use super::*;
+use crate::nlp::solver::KktMatrixRef;
 use crate::nlp::types::Solution;
-
-/// The exact KKT matrix at the final iterate: the lower triangle in compressed sparse
-/// columns over the free variables and the active rows, with the maps between the
-/// problem's numbering and the system's.
-pub(crate) struct FinalMatrix<'a> {
-    /// Dimension (free variables plus active rows).
-    pub dim: usize,
-    /// Column pointers.
-    pub col_ptr: &'a [usize],
-    /// Row indices.
-    pub row_idx: &'a [usize],
-    /// Values.
-    pub values: &'a [f64],
-    /// The problem's index of each free variable.
-    pub free_variables: &'a [usize],
-    /// The problem's index of each active row.
-    pub active_rows: &'a [usize],
-    /// The free index of each variable ([`NONE`] if fixed).
-    pub free_index: &'a [usize],
-    /// The active index of each row ([`NONE`] if outside the system).
-    pub active_index: &'a [usize],
-}
 
 impl Ipm {
     /// The active index of each of the problem's rows ([`NONE`] if outside the system).
@@ -125,17 +104,17 @@ impl Ipm {
         self.assemble(true, true, 0.0, 0.0);
     }
 
-    /// The matrix assembled by [`Ipm::assemble_exact_kkt`].
-    pub fn final_matrix(&self) -> FinalMatrix<'_> {
-        FinalMatrix {
+    /// The matrix assembled by [`Ipm::assemble_exact_kkt`], with the free index of each
+    /// variable and the active index of each row ([`NONE`] outside the system).
+    pub fn final_matrix(&self) -> (KktMatrixRef<'_>, &[usize], &[usize]) {
+        let matrix = KktMatrixRef {
             dim: self.kkt.dim,
             col_ptr: &self.kkt.col_ptr,
             row_idx: &self.kkt.row_idx,
             values: &self.kkt.values,
             free_variables: &self.xf,
             active_rows: &self.act,
-            free_index: &self.col_free,
-            active_index: &self.row_act,
-        }
+        };
+        (matrix, &self.col_free, &self.row_act)
     }
 }
