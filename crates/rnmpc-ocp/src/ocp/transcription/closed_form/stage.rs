@@ -523,7 +523,8 @@ where
         let ns = packed_len(nx);
         let (jx_at, ju_at) = (nx, nx + nx * nx);
         let gain = &self.gains[k * nu * nx..(k + 1) * nu * nx];
-        let mut a: Small<f64> = SmallVec::from_elem(0.0, nx * nx);
+        // A = df/dx - df/du K, nx x nx: on the stack up to nx = 8
+        let mut a: SmallVec<[f64; 64]> = SmallVec::from_elem(0.0, nx * nx);
         for i in 0..nx {
             for j in 0..nx {
                 a[i * nx + j] = src[jx_at + i * nx + j]
