@@ -6,8 +6,10 @@ mod solver_common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use rnmpc_ocp::nlp::{MuStrategy, Settings, Solver, Status, WarmStart};
+use rnmpc_ocp::nlp::{LinearSolverKind, MuStrategy, Settings, Solver, Status, WarmStart};
+use rnmpc_ocp::ocp::Scheme;
 use rnmpc_ocp::test_problems::UnicycleTracking;
+use rnmpc_ocp::test_problems::robot::{robot_ocp, set_window};
 use solver_common::{Chain, Hs071};
 
 struct Counting;
@@ -110,6 +112,28 @@ fn warm_solves_do_not_allocate() {
         assert_eq!(
             n_alloc, 0,
             "OCP {strategy:?}: second solve allocated {n_alloc} times"
+        );
+
+        // the robot's robust NMPC on the stagewise backend: the next window's solve
+        let mut r = robot_ocp(Scheme::Robust);
+        set_window(&mut r, 0);
+        let mut solver = Solver::new(
+            &r,
+            Settings {
+                mu_strategy: strategy,
+                linear_solver: LinearSolverKind::Stagewise,
+                ..Settings::default()
+            },
+        )
+        .unwrap();
+        assert!(solver.uses_stagewise_backend());
+        assert!(solver.solve(&mut r, None).unwrap().status.is_success());
+        set_window(&mut r, 1);
+        let (st, n_alloc) = count(|| solver.solve(&mut r, None).map(|s| s.status));
+        assert!(st.unwrap().is_success());
+        assert_eq!(
+            n_alloc, 0,
+            "robot, stagewise {strategy:?}: second solve allocated {n_alloc} times"
         );
     }
 }

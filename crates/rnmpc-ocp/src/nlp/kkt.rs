@@ -70,6 +70,7 @@ impl<S: LinearSolver> KktMatrix<S> {
         hess: &[(usize, usize)],
         jac: &[(usize, usize)],
         pivot_pairs: &[(usize, usize)],
+        stage: Option<&[usize]>,
     ) -> Result<Self, SolverError> {
         // (col, row) pairs of the lower triangle
         let mut pairs: Vec<(usize, usize)> = Vec::with_capacity(dim + hess.len() + jac.len());
@@ -111,7 +112,7 @@ impl<S: LinearSolver> KktMatrix<S> {
         };
         let hess_slot: Vec<usize> = hess.iter().map(slot_of).collect();
         let jac_slot: Vec<usize> = jac.iter().map(slot_of).collect();
-        let mut kkt = Self::from_pattern(dim, n_primal, col_ptr, row_idx, pivot_pairs)?;
+        let mut kkt = Self::from_pattern(dim, n_primal, col_ptr, row_idx, pivot_pairs, stage)?;
         kkt.hess_slot = hess_slot;
         kkt.jac_slot = jac_slot;
         Ok(kkt)
@@ -126,6 +127,7 @@ impl<S: LinearSolver> KktMatrix<S> {
         col_ptr: Vec<usize>,
         row_idx: Vec<usize>,
         pivot_pairs: &[(usize, usize)],
+        stage: Option<&[usize]>,
     ) -> Result<Self, SolverError> {
         let find = |r: usize, c: usize| -> usize {
             let (lo, hi) = (col_ptr[c], col_ptr[c + 1]);
@@ -165,6 +167,7 @@ impl<S: LinearSolver> KktMatrix<S> {
             row_idx: &row_idx,
             pivot_pairs,
             partner: &partner,
+            stage,
         })?;
         Ok(Self {
             dim,
@@ -184,6 +187,11 @@ impl<S: LinearSolver> KktMatrix<S> {
     /// Number of stored entries of the lower triangle of `K`.
     pub fn nnz(&self) -> usize {
         self.row_idx.len()
+    }
+
+    /// The backend.
+    pub fn backend(&self) -> &S {
+        &self.factor
     }
 
     /// Number of stored entries of the factor.
@@ -349,6 +357,7 @@ impl PivotPairLdlt {
                 col_ptr.to_vec(),
                 row_idx.to_vec(),
                 pivot_pairs,
+                None,
             )?,
         })
     }
@@ -516,7 +525,7 @@ mod tests {
                     jac.push((nf + k, c2));
                 }
             }
-            let mut kkt: KktMatrix = KktMatrix::new(n, nf, &hess, &jac, &[]).unwrap();
+            let mut kkt: KktMatrix = KktMatrix::new(n, nf, &hess, &jac, &[], None).unwrap();
             for v in kkt.values.iter_mut() {
                 *v = rng(&mut st);
             }
@@ -585,7 +594,7 @@ mod tests {
                     jac.push((nf + k, c2));
                 }
             }
-            let mut kkt: KktMatrix = KktMatrix::new(n, nf, &hess, &jac, &pairs).unwrap();
+            let mut kkt: KktMatrix = KktMatrix::new(n, nf, &hess, &jac, &pairs, None).unwrap();
             for &(j, i) in &pairs {
                 assert!(kkt.factor.adjacent(j, i), "pair ({j}, {i})");
             }
@@ -655,7 +664,7 @@ mod tests {
     #[test]
     fn a_zero_pivot_is_singular() {
         // [[0, 1], [1, 0]]: the first pivot is exactly zero without pivoting
-        let mut kkt: KktMatrix = KktMatrix::new(2, 1, &[], &[(1, 0)], &[]).unwrap();
+        let mut kkt: KktMatrix = KktMatrix::new(2, 1, &[], &[(1, 0)], &[], None).unwrap();
         kkt.values.fill(0.0);
         kkt.values[kkt.jac_slot[0]] = 1.0;
         assert_eq!(kkt.factor(), FactorOutcome::Singular);

@@ -4,8 +4,13 @@
 //! inertia correction relies on it: `(n_free, m_active, 0)` is required), and solves
 //! with the last factorisation. [`KktMatrix`](super::kkt::KktMatrix) owns the pattern,
 //! the values and the iterative refinement and calls a backend through this trait; the
-//! sparse `L D L^T` with 2x2 pivots ([`Ldlt`](super::ldlt::Ldlt)) is the default one.
+//! sparse `L D L^T` with 2x2 pivots ([`Ldlt`](super::ldlt::Ldlt)) serves any pattern; the
+//! block-tridiagonal `L D L^T` over stages ([`StagewiseLdlt`](super::stagewise::StagewiseLdlt))
+//! serves the patterns whose nodes carry stages. [`Backend`] is the interior-point
+//! iteration's choice between them, made once per structure.
 
+use super::ldlt::Ldlt;
+use super::stagewise::StagewiseLdlt;
 use super::types::SolverError;
 
 /// Inertia of a factorised matrix.
@@ -45,6 +50,8 @@ pub(crate) struct KktPattern<'a> {
     pub pivot_pairs: &'a [(usize, usize)],
     /// The partner of each node in a pivot pair, or `usize::MAX`.
     pub partner: &'a [usize],
+    /// The stage of each node, when the problem declares stages.
+    pub stage: Option<&'a [usize]>,
 }
 
 /// A backend of the KKT system.
@@ -66,4 +73,52 @@ pub(crate) trait LinearSolver: std::fmt::Debug + Send {
 
     /// Stored entries of the factor.
     fn factor_nnz(&self) -> usize;
+}
+
+/// The iteration's backend: the stagewise one for a pattern with stages, the sparse one
+/// otherwise.
+#[derive(Debug)]
+pub(crate) enum Backend {
+    /// Sparse `L D L^T` on a constrained AMD ordering.
+    Sparse(Ldlt),
+    /// Block-tridiagonal `L D L^T` over the stages.
+    Stagewise(StagewiseLdlt),
+}
+
+impl Backend {
+    /// Whether this is the stagewise backend.
+    pub fn is_stagewise(&self) -> bool {
+        matches!(self, Self::Stagewise(_))
+    }
+}
+
+impl LinearSolver for Backend {
+    fn analyse(pattern: &KktPattern<'_>) -> Result<Self, SolverError> {
+        Ok(if pattern.stage.is_some() {
+            Self::Stagewise(StagewiseLdlt::analyse(pattern)?)
+        } else {
+            Self::Sparse(Ldlt::analyse(pattern)?)
+        })
+    }
+
+    fn factor(&mut self, values: &[f64]) -> FactorOutcome {
+        match self {
+            Self::Sparse(s) => s.factor(values),
+            Self::Stagewise(s) => s.factor(values),
+        }
+    }
+
+    fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        match self {
+            Self::Sparse(s) => s.solve_in_place(rhs),
+            Self::Stagewise(s) => s.solve_in_place(rhs),
+        }
+    }
+
+    fn factor_nnz(&self) -> usize {
+        match self {
+            Self::Sparse(s) => s.factor_nnz(),
+            Self::Stagewise(s) => s.factor_nnz(),
+        }
+    }
 }

@@ -30,12 +30,15 @@ pub mod problem;
 mod resto;
 mod settings;
 mod solver;
+mod stagewise;
 mod types;
 
 pub use kkt::PivotPairLdlt;
 pub use ldlt::FactorParts;
-pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp};
-pub use settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings};
+pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp, Stages};
+pub use settings::{
+    AdaptiveMuOracle, BoundMultInitMethod, LinearSolverKind, MuStrategy, PivotPairs, Settings,
+};
 pub use solver::{FinalKkt, HessianDegeneracy, KktMatrixRef, NOT_IN_SYSTEM, Solver, SolverMemory};
 pub use types::{
     IterationInfo, IterationObserver, Solution, SolverError, Statistics, Status, WarmStart,

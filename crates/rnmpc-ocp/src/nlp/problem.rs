@@ -118,6 +118,30 @@ pub trait Nlp {
         lambda: &[f64],
         values: &mut [f64],
     ) -> EvalResult<()>;
+
+    /// The stages of a problem shaped like an optimal control problem, or `None` (the
+    /// default). With stages, [`LinearSolverKind::Stagewise`](super::LinearSolverKind)
+    /// (or `Auto`) factorises the Newton matrix stage by stage, in time linear in their
+    /// number.
+    ///
+    /// Like the other structure queries this must not change during a workspace's life.
+    fn stages(&self) -> Option<Stages> {
+        None
+    }
+}
+
+/// The stage of each variable and of each constraint row of a problem
+/// ([`Nlp::stages`]). For the stagewise factorisation every Jacobian and Hessian entry
+/// must join a variable and a row (or two variables) of the same stage or of adjacent
+/// stages (stage numbers that differ by one); an OCP puts `x_k, u_k` and the rows of
+/// stage `k` in stage `k`, and the dynamics row that defines `x_{k+1}` in stage `k + 1`
+/// with the state it defines.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stages {
+    /// Stage of each variable (length `n`).
+    pub variable: Vec<usize>,
+    /// Stage of each constraint row (length `m`).
+    pub constraint: Vec<usize>,
 }
 
 impl<P: Nlp + ?Sized> Nlp for &mut P {
@@ -165,5 +189,8 @@ impl<P: Nlp + ?Sized> Nlp for &mut P {
         values: &mut [f64],
     ) -> EvalResult<()> {
         (**self).hessian_values(x, obj_factor, lambda, values)
+    }
+    fn stages(&self) -> Option<Stages> {
+        (**self).stages()
     }
 }

@@ -88,6 +88,24 @@ pub enum PivotPairs {
     Unbounded,
 }
 
+/// Which backend factorises the Newton matrix ([`Settings::linear_solver`],
+/// `docs/solver.md`, "Linear solvers").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LinearSolverKind {
+    /// The sparse `L D L^T` on a constrained AMD ordering, for any structure.
+    #[default]
+    Sparse,
+    /// The block-tridiagonal `L D L^T` over the stages the problem declares
+    /// ([`super::Nlp::stages`]), eliminated from the last stage to the first; a problem
+    /// without stages, or whose structure does not fit (an entry of the Newton matrix
+    /// between stages that are not adjacent, a pivot pair across stages), is refused
+    /// when the solver is built.
+    Stagewise,
+    /// The stagewise backend when the problem declares stages that fit it, the sparse
+    /// backend otherwise.
+    Auto,
+}
+
 /// Options of the interior-point solver. IPOPT's option names and defaults where IPOPT
 /// has the option.
 #[derive(Debug, Clone, PartialEq)]
@@ -183,6 +201,15 @@ pub struct Settings {
     /// (`docs/solver.md`). Changing it rebuilds the workspace's symbolic analysis (the
     /// solver's memory is kept).
     pub pivot_pairs: PivotPairs,
+    /// The backend of the Newton matrix's factorisation (IPOPT's `linear_solver` picks
+    /// among sparse codes; default [`LinearSolverKind::Sparse`]). Where both factorise,
+    /// they give the same inertia and solutions equal to rounding; the stagewise one
+    /// also pivots an input that acts only through the dynamics, where the sparse
+    /// order meets a zero pivot (`docs/solver.md`, "Linear solvers", with the measured
+    /// costs). Changing it rebuilds the outer workspace's symbolic analysis, like
+    /// [`Settings::pivot_pairs`] (the previous workspace is kept, so that switching back
+    /// does not rebuild; the solver's memory is kept).
+    pub linear_solver: LinearSolverKind,
     /// Evaluate the Lagrangian Hessian at the final iterate so that the final KKT system
     /// ([`super::Solver::final_kkt`], used by sensitivities) is available after the solve
     /// (no IPOPT option; default `true`). `false` saves one Hessian evaluation per solve; the final system is then
@@ -244,6 +271,7 @@ impl Default for Settings {
             max_soc: 4,
             max_refinement_steps: 10,
             pivot_pairs: PivotPairs::ZeroDiagonal,
+            linear_solver: LinearSolverKind::Sparse,
             final_kkt: true,
             resto_penalty_parameter: 1000.0,
             required_infeasibility_reduction: 0.9,

@@ -30,9 +30,9 @@ use std::time::Instant;
 
 use super::ipm::{Ipm, Output, RestoStructure, RunCtx, RunEnd, restoration};
 use super::kkt::NONE;
-use super::problem::Nlp;
+use super::problem::{Nlp, Stages};
 use super::resto::RestoData;
-use super::settings::{MuStrategy, PivotPairs, Settings};
+use super::settings::{LinearSolverKind, MuStrategy, PivotPairs, Settings};
 use super::types::{IterationObserver, Solution, SolverError, Statistics, Status, WarmStart};
 
 /// The exact final KKT matrix, lower triangle in compressed sparse columns.
@@ -143,7 +143,9 @@ pub struct Solver {
     /// modes (the closed loop's cold and warm solves), so that a switch back reuses its
     /// symbolic analysis instead of rebuilding it; dropped when the classification of
     /// variables and rows changes.
-    spare_outer: Option<(PivotPairs, Ipm)>,
+    spare_outer: Option<((PivotPairs, LinearSolverKind), Ipm)>,
+    /// The problem's stages ([`Nlp::stages`]), for the stagewise backend.
+    stages: Option<Stages>,
     inner: Ipm,
     resto: RestoData,
     r_jac_rows: Vec<usize>,
@@ -256,6 +258,25 @@ impl Solver {
         let mut g_u = vec![0.0; m];
         problem.bounds(&mut x_l, &mut x_u, &mut g_l, &mut g_u);
         check_bounds(&x_l, &x_u, &g_l, &g_u)?;
+        let stages = problem.stages();
+        if let Some(st) = &stages {
+            for (what, got, expected) in [
+                ("the stages of the variables", st.variable.len(), n),
+                ("the stages of the constraints", st.constraint.len(), m),
+            ] {
+                if got != expected {
+                    return Err(SolverError::DimensionMismatch {
+                        what,
+                        expected,
+                        got,
+                    });
+                }
+            }
+        } else if settings.linear_solver == LinearSolverKind::Stagewise {
+            return Err(SolverError::SymbolicFactorization(
+                "the stagewise linear solver needs a problem that declares its stages".into(),
+            ));
+        }
         let outer = Ipm::new(
             n,
             m,
@@ -269,6 +290,7 @@ impl Solver {
             &g_u,
             settings.max_iter,
             settings.pivot_pairs,
+            stages.as_ref().map(|st| (st, settings.linear_solver)),
         )?;
         let (mut resto, rjr, rjc, rhr, rhc) = RestoData::new(
             n,
@@ -293,6 +315,7 @@ impl Solver {
             &resto.g_u,
             settings.max_iter,
             PivotPairs::Off,
+            None,
         )?;
         let (final_unbounded, final_equality) = outer.final_pairing();
         Ok(Self {
@@ -312,6 +335,7 @@ impl Solver {
             g_u,
             outer,
             spare_outer: None,
+            stages,
             inner,
             resto,
             r_jac_rows: rjr,
@@ -339,25 +363,30 @@ impl Solver {
     /// [`SolverError::InvalidSetting`] from [`Settings::validate`].
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SolverError> {
         settings.validate()?;
-        let previous = self.settings.pivot_pairs;
-        let switch = settings.pivot_pairs != previous;
+        if self.stages.is_none() && settings.linear_solver == LinearSolverKind::Stagewise {
+            return Err(SolverError::SymbolicFactorization(
+                "the stagewise linear solver needs a problem that declares its stages".into(),
+            ));
+        }
+        let previous = (self.settings.pivot_pairs, self.settings.linear_solver);
+        let wanted = (settings.pivot_pairs, settings.linear_solver);
+        let switch = wanted != previous;
         self.resto_settings = resto_settings_from(&settings);
         self.settings = settings;
         if switch {
             // The degeneracy verdicts carry over, so that a
             // workspace's solves do not depend on how often the pairing was switched.
             let memory = self.memory();
-            let wanted = self.settings.pivot_pairs;
             match self.spare_outer.take() {
-                // Only the outer workspace's factorisation depends on the pairing: the
-                // restoration workspace never pairs, and the final system pairs every
-                // unbounded variable whatever the mode.
+                // Only the outer workspace's factorisation depends on the pairing and the
+                // backend: the restoration workspace never pairs and is never staged, and
+                // the final system pairs every unbounded variable whatever the mode.
                 Some((mode, ipm)) if mode == wanted => {
                     let current = std::mem::replace(&mut self.outer, ipm);
                     self.spare_outer = Some((previous, current));
                 }
                 _ => {
-                    let current = self.build_outer(wanted)?;
+                    let current = self.build_outer()?;
                     let current = std::mem::replace(&mut self.outer, current);
                     self.spare_outer = Some((previous, current));
                 }
@@ -382,8 +411,9 @@ impl Solver {
         &self.solution
     }
 
-    /// A fresh outer workspace for the current structure and bounds with `pivot_pairs`.
-    fn build_outer(&self, pivot_pairs: PivotPairs) -> Result<Ipm, SolverError> {
+    /// A fresh outer workspace for the current structure and bounds, with the pivot
+    /// pairs and the backend of the settings.
+    fn build_outer(&self) -> Result<Ipm, SolverError> {
         Ipm::new(
             self.n,
             self.m,
@@ -396,14 +426,23 @@ impl Solver {
             &self.g_l,
             &self.g_u,
             self.settings.max_iter,
-            pivot_pairs,
+            self.settings.pivot_pairs,
+            self.stages
+                .as_ref()
+                .map(|st| (st, self.settings.linear_solver)),
         )
+    }
+
+    /// Whether the outer workspace factorises its Newton matrix stage by stage
+    /// ([`LinearSolverKind`]).
+    pub fn uses_stagewise_backend(&self) -> bool {
+        self.outer.uses_stagewise_backend()
     }
 
     fn rebuild(&mut self) -> Result<(), SolverError> {
         // A new classification: the other mode's workspace no longer fits.
         self.spare_outer = None;
-        self.outer = self.build_outer(self.settings.pivot_pairs)?;
+        self.outer = self.build_outer()?;
         let s = &self.settings;
         let (mut resto, rjr, rjc, rhr, rhc) = RestoData::new(
             self.n,
@@ -428,6 +467,7 @@ impl Solver {
             &resto.g_u,
             s.max_iter,
             PivotPairs::Off,
+            None,
         )?;
         self.resto = resto;
         (self.final_unbounded, self.final_equality) = self.outer.final_pairing();
@@ -751,6 +791,9 @@ impl<P: Nlp + ?Sized> Nlp for Adapter<'_, P> {
         values: &mut [f64],
     ) -> super::problem::EvalResult<()> {
         self.0.hessian_values(x, obj_factor, lambda, values)
+    }
+    fn stages(&self) -> Option<Stages> {
+        self.0.stages()
     }
 }
 

@@ -23,6 +23,8 @@
 
 use rnmpc_model::covariance::packed_len;
 
+use crate::nlp::Stages;
+
 /// Offsets of the canonical parameter vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -190,6 +192,34 @@ pub struct Layout {
 }
 
 impl Layout {
+    /// The stages of the NLP's variables and rows ([`crate::nlp::Nlp::stages`]):
+    /// `x_k, u_k, Sigma_k, zeta_k` and the obstacle rows of stage `k` in stage `k`, the
+    /// initial-state rows in stage 0, and the dynamics and covariance rows of stage `k`,
+    /// which define `x_{k+1}` and `Sigma_{k+1}`, in stage `k + 1`. Every Jacobian and
+    /// Hessian entry then joins one stage or two adjacent ones.
+    pub fn stages(&self) -> Stages {
+        let mut variable = vec![0; self.n];
+        for (k, v) in self.variables.iter().enumerate() {
+            let end = self.variables.get(k + 1).map_or(self.n, |next| next.x);
+            variable[v.x..end].fill(k);
+        }
+        let mut constraint = vec![0; self.m];
+        for (k, r) in self.rows.iter().enumerate() {
+            constraint[r.obstacles..r.obstacles + self.nh].fill(k);
+            if k < self.horizon {
+                constraint[r.dynamics..r.dynamics + self.nx].fill(k + 1);
+                if self.robust() {
+                    constraint[r.covariance..r.covariance + self.ns].fill(k + 1);
+                }
+            }
+        }
+        // the initial-state rows (before stage 0's obstacles) stay in stage 0
+        Stages {
+            variable,
+            constraint,
+        }
+    }
+
     /// The layout for the given dimensions; `robust` adds the covariance variables.
     pub fn new(nx: usize, nu: usize, nd: usize, nh: usize, horizon: usize, robust: bool) -> Self {
         let ns = if robust { packed_len(nx) } else { 0 };

@@ -55,7 +55,7 @@ pub use parameters::ThetaDerivativesMut;
 use super::config::{FeedbackGain, Margin, OcpConfig, OcpError, Scheme};
 use super::layout::{Layout, StageParameters};
 use super::lqr::lqr_gains;
-use crate::nlp::{EvalError, EvalResult, Nlp, Solution, WarmStart};
+use crate::nlp::{EvalError, EvalResult, Nlp, Solution, Stages, WarmStart};
 
 type Buf<T> = SmallVec<[T; 32]>;
 

@@ -45,9 +45,11 @@
 use std::time::Instant;
 
 use super::kkt::{KktMatrix, NONE, inf_norm};
-use super::linear_solver::FactorOutcome;
-use super::problem::{INFINITE_BOUND, Nlp};
-use super::settings::{AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings};
+use super::linear_solver::{Backend, FactorOutcome};
+use super::problem::{INFINITE_BOUND, Nlp, Stages};
+use super::settings::{
+    AdaptiveMuOracle, BoundMultInitMethod, LinearSolverKind, MuStrategy, PivotPairs, Settings,
+};
 use super::types::{IterationInfo, IterationObserver, SolverError, Statistics, Status};
 
 mod barrier;
@@ -180,7 +182,7 @@ pub(crate) struct Ipm {
     n_bounds: usize,
     jac_k: Vec<usize>,
     jac_j: Vec<usize>,
-    kkt: KktMatrix,
+    kkt: KktMatrix<Backend>,
     // evaluations
     x_full: Vec<f64>,
     lam_full: Vec<f64>,
@@ -351,6 +353,7 @@ impl Ipm {
         g_u: &[f64],
         max_iter: usize,
         pivot_pairs: PivotPairs,
+        stages: Option<(&Stages, LinearSolverKind)>,
     ) -> Result<Self, SolverError> {
         let mut col_free = vec![NONE; n];
         let mut xf = Vec::new();
@@ -412,7 +415,22 @@ impl Ipm {
         };
         let kkt_pairs: Vec<(usize, usize)> =
             pivot_pairs.iter().map(|&(j, k)| (j, nf + k)).collect();
-        let kkt = KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs)?;
+        let node_stage: Option<Vec<usize>> = stages.and_then(|(st, kind)| {
+            (kind != LinearSolverKind::Sparse).then(|| {
+                let vars = xf.iter().map(|&j| st.variable[j]);
+                vars.chain(act.iter().map(|&i| st.constraint[i])).collect()
+            })
+        });
+        let kkt = match (&node_stage, stages) {
+            (Some(node_stage), Some((_, kind))) => {
+                match KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, Some(node_stage)) {
+                    Ok(kkt) => kkt,
+                    Err(e) if kind == LinearSolverKind::Stagewise => return Err(e),
+                    Err(_) => KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, None)?,
+                }
+            }
+            _ => KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, None)?,
+        };
         let dim = nf + ma;
         let z = |len: usize| vec![0.0; len];
         Ok(Self {

@@ -19,6 +19,11 @@ impl Ipm {
         (self.kkt.dim, self.kkt.nnz(), self.kkt.factor_nnz())
     }
 
+    /// Whether the KKT matrix is factorised by the stagewise backend.
+    pub fn uses_stagewise_backend(&self) -> bool {
+        self.kkt.backend().is_stagewise()
+    }
+
     /// Statistics of the last run.
     pub fn statistics(&self) -> Statistics {
         self.stats

@@ -19,6 +19,10 @@ where
         self.core.layout.m
     }
 
+    fn stages(&self) -> Option<Stages> {
+        Some(self.core.layout.stages())
+    }
+
     fn bounds(&self, x_l: &mut [f64], x_u: &mut [f64], g_l: &mut [f64], g_u: &mut [f64]) {
         let c = &self.core;
         let l = &c.layout;
