@@ -37,7 +37,8 @@ pub use kkt::PivotPairLdlt;
 pub use ldlt::FactorParts;
 pub use problem::{EvalError, EvalResult, INFINITE_BOUND, Nlp, Stages};
 pub use settings::{
-    AdaptiveMuOracle, BoundMultInitMethod, LinearSolverKind, MuStrategy, PivotPairs, Settings,
+    AdaptiveMuOracle, BoundMultInitMethod, LinearSolverKind, MuStrategy, NlpScalingMethod,
+    PivotPairs, Settings,
 };
 pub use solver::{FinalKkt, HessianDegeneracy, KktMatrixRef, NOT_IN_SYSTEM, Solver, SolverMemory};
 pub use types::{

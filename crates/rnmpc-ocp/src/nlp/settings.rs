@@ -106,6 +106,22 @@ pub enum LinearSolverKind {
     Auto,
 }
 
+/// How the solver scales the problem before iterating ([`Settings::nlp_scaling_method`],
+/// IPOPT's `nlp_scaling_method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NlpScalingMethod {
+    /// No scaling but [`Settings::obj_scaling_factor`] (IPOPT `none`).
+    #[default]
+    None,
+    /// IPOPT's `gradient-based`: at the starting point of each solve, the objective is
+    /// scaled by `s_f = max(min_value, min(1, max_gradient / ||grad f(x_0)||_inf))` and
+    /// each constraint row `i` by `d_i = max(min_value, min(1, max_gradient /
+    /// ||grad c_i(x_0)||_inf))` ([`Settings::nlp_scaling_max_gradient`],
+    /// [`Settings::nlp_scaling_min_value`]): only gradients larger than
+    /// `max_gradient` are scaled down.
+    GradientBased,
+}
+
 /// Options of the interior-point solver. IPOPT's option names and defaults where IPOPT
 /// has the option.
 #[derive(Debug, Clone, PartialEq)]
@@ -210,6 +226,22 @@ pub struct Settings {
     /// [`Settings::pivot_pairs`] (the previous workspace is kept, so that switching back
     /// does not rebuild; the solver's memory is kept).
     pub linear_solver: LinearSolverKind,
+    /// The problem's scaling (IPOPT `nlp_scaling_method`; IPOPT's default is
+    /// `gradient-based`, this solver's [`NlpScalingMethod::None`], chosen on the
+    /// measurements of `docs/solver.md`, "NLP scaling"). The iteration, its tolerances
+    /// and its log are those of the scaled problem; the [`super::Solution`] is unscaled
+    /// (objective, constraint values, multipliers); a warm start is given and returned
+    /// unscaled. The final KKT system of a scaled solve is not offered to the
+    /// sensitivities ([`super::Solver::final_kkt`] refuses it).
+    pub nlp_scaling_method: NlpScalingMethod,
+    /// Gradients above this max-norm are scaled down to it (IPOPT
+    /// `nlp_scaling_max_gradient`, 100).
+    pub nlp_scaling_max_gradient: f64,
+    /// Smallest gradient-based scaling factor (IPOPT `nlp_scaling_min_value`, 1e-8).
+    pub nlp_scaling_min_value: f64,
+    /// Factor of the objective on top of the gradient-based one (IPOPT
+    /// `obj_scaling_factor`, 1; a negative factor maximises).
+    pub obj_scaling_factor: f64,
     /// Evaluate the Lagrangian Hessian at the final iterate so that the final KKT system
     /// ([`super::Solver::final_kkt`], used by sensitivities) is available after the solve
     /// (no IPOPT option; default `true`). `false` saves one Hessian evaluation per solve; the final system is then
@@ -272,6 +304,10 @@ impl Default for Settings {
             max_refinement_steps: 10,
             pivot_pairs: PivotPairs::ZeroDiagonal,
             linear_solver: LinearSolverKind::Sparse,
+            nlp_scaling_method: NlpScalingMethod::None,
+            nlp_scaling_max_gradient: 100.0,
+            nlp_scaling_min_value: 1e-8,
+            obj_scaling_factor: 1.0,
             final_kkt: true,
             resto_penalty_parameter: 1000.0,
             required_infeasibility_reduction: 0.9,
@@ -391,6 +427,19 @@ impl Settings {
             return Err(SolverError::InvalidSetting {
                 field: "mu_target",
                 value: self.mu_target,
+            });
+        }
+        positive("nlp_scaling_max_gradient", self.nlp_scaling_max_gradient)?;
+        if !(self.nlp_scaling_min_value > 0.0 && self.nlp_scaling_min_value <= 1.0) {
+            return Err(SolverError::InvalidSetting {
+                field: "nlp_scaling_min_value",
+                value: self.nlp_scaling_min_value,
+            });
+        }
+        if !(self.obj_scaling_factor.is_finite() && self.obj_scaling_factor != 0.0) {
+            return Err(SolverError::InvalidSetting {
+                field: "obj_scaling_factor",
+                value: self.obj_scaling_factor,
             });
         }
         Ok(())

@@ -30,9 +30,9 @@ use std::time::Instant;
 
 use super::ipm::{Ipm, Output, RestoStructure, RunCtx, RunEnd, restoration};
 use super::kkt::NONE;
-use super::problem::{Nlp, Stages};
+use super::problem::{INFINITE_BOUND, Nlp, Stages};
 use super::resto::RestoData;
-use super::settings::{LinearSolverKind, MuStrategy, PivotPairs, Settings};
+use super::settings::{LinearSolverKind, MuStrategy, NlpScalingMethod, PivotPairs, Settings};
 use super::types::{IterationObserver, Solution, SolverError, Statistics, Status, WarmStart};
 
 /// The exact final KKT matrix, lower triangle in compressed sparse columns.
@@ -109,6 +109,8 @@ fn next_stamp() -> u64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum FinalState {
     Unavailable,
+    /// The last solve iterated on a scaled problem.
+    Scaled,
     /// The last solve ran with `Settings::final_kkt = false`.
     NotRequested,
     Pending,
@@ -146,6 +148,10 @@ pub struct Solver {
     spare_outer: Option<((PivotPairs, LinearSolverKind), Ipm)>,
     /// The problem's stages ([`Nlp::stages`]), for the stagewise backend.
     stages: Option<Stages>,
+    /// The scaling of the current solve ([`Settings::nlp_scaling_method`]).
+    scaling: Scaling,
+    /// The Hessian's multipliers of the scaled problem.
+    hess_lam: Vec<f64>,
     inner: Ipm,
     resto: RestoData,
     r_jac_rows: Vec<usize>,
@@ -336,6 +342,8 @@ impl Solver {
             outer,
             spare_outer: None,
             stages,
+            scaling: Scaling::new(n, m, nj),
+            hess_lam: vec![0.0; m],
             inner,
             resto,
             r_jac_rows: rjr,
@@ -582,10 +590,16 @@ impl Solver {
             self.rebuild()?;
         }
         self.final_kkt = FinalState::Unavailable;
-        self.outer
-            .set_bounds(&self.x_l, &self.x_u, &self.g_l, &self.g_u);
-        self.resto
-            .set_bounds(&self.x_l, &self.x_u, &self.g_l, &self.g_u);
+        self.scaling.compute(
+            problem,
+            &self.settings,
+            warm_start.map(|w| &w.x[..]),
+            &self.jac_rows,
+            (&self.g_l, &self.g_u),
+        );
+        let (g_l, g_u) = self.scaling.bounds(&self.g_l, &self.g_u);
+        self.outer.set_bounds(&self.x_l, &self.x_u, g_l, g_u);
+        self.resto.set_bounds(&self.x_l, &self.x_u, g_l, g_u);
         self.resto.rho = self.settings.resto_penalty_parameter;
         self.inner.set_bounds(
             &self.resto.x_l,
@@ -603,10 +617,12 @@ impl Solver {
         });
         let warm_duals = match warm_start {
             Some(w) if self.settings.warm_start_init_point => {
-                Some((&w.lambda[..], &w.z_l[..], &w.z_u[..]))
+                self.scaling.scale_duals(&w.lambda, &w.z_l, &w.z_u);
+                Some(self.scaling.duals(&w.lambda, &w.z_l, &w.z_u))
             }
             _ => None,
         };
+        let scaled = self.scaling.active;
         let set = &self.settings;
         let mut ctx = RunCtx {
             start,
@@ -622,7 +638,14 @@ impl Solver {
                 header_due: 0,
             },
         };
-        let prob: &mut dyn Nlp = &mut Adapter(problem);
+        let (sf, d) = self.scaling.factors();
+        let prob: &mut dyn Nlp = &mut Adapter {
+            problem,
+            sf,
+            d,
+            jac_rows: &self.jac_rows,
+            lam: &mut self.hess_lam,
+        };
         let status = match self.outer.initialize(prob, set, warm_duals) {
             Err(st) => st,
             Ok(()) => {
@@ -660,10 +683,13 @@ impl Solver {
         let finite = self.outer.finite_iterate();
         if !self.settings.final_kkt {
             self.final_kkt = FinalState::NotRequested;
+        } else if scaled {
+            self.final_kkt = FinalState::Scaled;
         } else if finite && status != Status::InvalidNumber && self.outer.evaluate_hessian(prob) {
             self.final_kkt = FinalState::Pending;
         }
         self.fill_solution(status, iterations, start);
+        self.scaling.unscale(&mut self.solution);
         Ok(&self.solution)
     }
 
@@ -731,6 +757,11 @@ impl Solver {
                     "the solve ran with Settings::final_kkt = false",
                 ));
             }
+            FinalState::Scaled => {
+                return Err(SolverError::KktUnavailable(
+                    "the solve iterated on a scaled problem (Settings::nlp_scaling_method, obj_scaling_factor)",
+                ));
+            }
             FinalState::Assembled(version) => version,
             FinalState::Pending => {
                 self.outer.assemble_exact_kkt();
@@ -744,44 +775,68 @@ impl Solver {
 }
 
 /// Forwards a sized or unsized problem as `dyn Nlp`.
-struct Adapter<'a, P: Nlp + ?Sized>(&'a mut P);
+/// The problem as the iteration sees it: objective times `sf`, constraint row `i` times
+/// `d[i]` (no factors: `d` empty), the Hessian's multipliers scaled alike into `lam`.
+struct Adapter<'a, P: Nlp + ?Sized> {
+    problem: &'a mut P,
+    sf: f64,
+    d: &'a [f64],
+    jac_rows: &'a [usize],
+    lam: &'a mut [f64],
+}
 
 impl<P: Nlp + ?Sized> Nlp for Adapter<'_, P> {
     fn num_variables(&self) -> usize {
-        self.0.num_variables()
+        self.problem.num_variables()
     }
     fn num_constraints(&self) -> usize {
-        self.0.num_constraints()
+        self.problem.num_constraints()
     }
     fn bounds(&self, x_l: &mut [f64], x_u: &mut [f64], g_l: &mut [f64], g_u: &mut [f64]) {
-        self.0.bounds(x_l, x_u, g_l, g_u)
+        self.problem.bounds(x_l, x_u, g_l, g_u)
     }
     fn initial_point(&self, x: &mut [f64]) {
-        self.0.initial_point(x)
+        self.problem.initial_point(x)
     }
     fn jacobian_nnz(&self) -> usize {
-        self.0.jacobian_nnz()
+        self.problem.jacobian_nnz()
     }
     fn jacobian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
-        self.0.jacobian_structure(rows, cols)
+        self.problem.jacobian_structure(rows, cols)
     }
     fn hessian_nnz(&self) -> usize {
-        self.0.hessian_nnz()
+        self.problem.hessian_nnz()
     }
     fn hessian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
-        self.0.hessian_structure(rows, cols)
+        self.problem.hessian_structure(rows, cols)
     }
     fn objective(&mut self, x: &[f64]) -> super::problem::EvalResult<f64> {
-        self.0.objective(x)
+        Ok(self.sf * self.problem.objective(x)?)
     }
     fn gradient(&mut self, x: &[f64], grad: &mut [f64]) -> super::problem::EvalResult<()> {
-        self.0.gradient(x, grad)
+        self.problem.gradient(x, grad)?;
+        if self.sf != 1.0 {
+            for v in grad.iter_mut() {
+                *v *= self.sf;
+            }
+        }
+        Ok(())
     }
     fn constraints(&mut self, x: &[f64], g: &mut [f64]) -> super::problem::EvalResult<()> {
-        self.0.constraints(x, g)
+        self.problem.constraints(x, g)?;
+        for (v, &d) in g.iter_mut().zip(self.d) {
+            *v *= d;
+        }
+        Ok(())
     }
     fn jacobian_values(&mut self, x: &[f64], values: &mut [f64]) -> super::problem::EvalResult<()> {
-        self.0.jacobian_values(x, values)
+        self.problem.jacobian_values(x, values)?;
+        if !self.d.is_empty() {
+            for (v, &r) in values.iter_mut().zip(self.jac_rows) {
+                *v *= self.d[r];
+            }
+        }
+        Ok(())
     }
     fn hessian_values(
         &mut self,
@@ -790,10 +845,177 @@ impl<P: Nlp + ?Sized> Nlp for Adapter<'_, P> {
         lambda: &[f64],
         values: &mut [f64],
     ) -> super::problem::EvalResult<()> {
-        self.0.hessian_values(x, obj_factor, lambda, values)
+        if self.d.is_empty() {
+            return self
+                .problem
+                .hessian_values(x, obj_factor * self.sf, lambda, values);
+        }
+        for ((l, &v), &d) in self.lam.iter_mut().zip(lambda).zip(self.d) {
+            *l = v * d;
+        }
+        self.problem
+            .hessian_values(x, obj_factor * self.sf, self.lam, values)
     }
     fn stages(&self) -> Option<Stages> {
-        self.0.stages()
+        self.problem.stages()
+    }
+}
+
+/// The scaling of one solve ([`Settings::nlp_scaling_method`]): the factors, the scaled
+/// bounds and warm-start duals, and the buffers of the evaluations at the start, all
+/// allocated once.
+#[derive(Debug)]
+struct Scaling {
+    /// Whether any factor differs from 1.
+    active: bool,
+    /// The objective's factor.
+    sf: f64,
+    /// The rows' factors (all 1 unless gradient-based).
+    d: Vec<f64>,
+    /// Scaled constraint bounds.
+    g_l: Vec<f64>,
+    g_u: Vec<f64>,
+    /// Scaled warm-start duals.
+    lambda: Vec<f64>,
+    z_l: Vec<f64>,
+    z_u: Vec<f64>,
+    /// The rows' gradient norms at the start.
+    norms: Vec<f64>,
+    /// The starting point and its gradient and Jacobian.
+    x0: Vec<f64>,
+    grad: Vec<f64>,
+    jac: Vec<f64>,
+}
+
+impl Scaling {
+    fn new(n: usize, m: usize, nj: usize) -> Self {
+        Self {
+            active: false,
+            sf: 1.0,
+            d: vec![1.0; m],
+            g_l: vec![0.0; m],
+            g_u: vec![0.0; m],
+            lambda: vec![0.0; m],
+            z_l: vec![0.0; n],
+            z_u: vec![0.0; n],
+            norms: vec![0.0; m],
+            x0: vec![0.0; n],
+            grad: vec![0.0; n],
+            jac: vec![0.0; nj],
+        }
+    }
+
+    /// The factors for a solve from `x0` (the warm start's point, or the problem's
+    /// initial point). A gradient or Jacobian that cannot be evaluated there, or is not
+    /// finite, leaves the factors at 1 (the iteration then reports the problem).
+    fn compute<P: Nlp + ?Sized>(
+        &mut self,
+        problem: &mut P,
+        set: &Settings,
+        x0: Option<&[f64]>,
+        jac_rows: &[usize],
+        bounds: (&[f64], &[f64]),
+    ) {
+        self.sf = 1.0;
+        self.d.fill(1.0);
+        if set.nlp_scaling_method == NlpScalingMethod::GradientBased {
+            match x0 {
+                Some(x) => self.x0.copy_from_slice(x),
+                None => problem.initial_point(&mut self.x0),
+            }
+            let factor = |norm: f64| {
+                if norm.is_finite() && norm > set.nlp_scaling_max_gradient {
+                    (set.nlp_scaling_max_gradient / norm).max(set.nlp_scaling_min_value)
+                } else {
+                    1.0
+                }
+            };
+            if problem.gradient(&self.x0, &mut self.grad).is_ok() {
+                self.sf = factor(self.grad.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+            }
+            if !self.d.is_empty() && problem.jacobian_values(&self.x0, &mut self.jac).is_ok() {
+                // the rows' max-norms in d, then their factors
+                let norms = &mut self.norms;
+                norms.fill(0.0);
+                for (&r, &v) in jac_rows.iter().zip(&self.jac) {
+                    norms[r] = norms[r].max(v.abs());
+                }
+                for (d, &norm) in self.d.iter_mut().zip(norms.iter()) {
+                    *d = factor(norm);
+                }
+            }
+        }
+        self.sf *= set.obj_scaling_factor;
+        self.active = self.sf != 1.0 || self.d.iter().any(|&d| d != 1.0);
+        let (g_l, g_u) = bounds;
+        for i in 0..self.d.len() {
+            let d = self.d[i];
+            let scale = |b: f64| if b.abs() < INFINITE_BOUND { b * d } else { b };
+            self.g_l[i] = scale(g_l[i]);
+            self.g_u[i] = scale(g_u[i]);
+        }
+    }
+
+    /// The constraint bounds of the scaled problem.
+    fn bounds<'a>(&'a self, g_l: &'a [f64], g_u: &'a [f64]) -> (&'a [f64], &'a [f64]) {
+        if self.active {
+            (&self.g_l, &self.g_u)
+        } else {
+            (g_l, g_u)
+        }
+    }
+
+    /// A warm start's duals for the scaled problem, `lambda_i sf / d_i` and `z sf`, into
+    /// the buffers ([`Scaling::duals`] hands them out).
+    fn scale_duals(&mut self, lambda: &[f64], z_l: &[f64], z_u: &[f64]) {
+        if !self.active {
+            return;
+        }
+        for ((s, &v), &d) in self.lambda.iter_mut().zip(lambda).zip(&self.d) {
+            *s = v * self.sf / d;
+        }
+        for (s, &v) in self.z_l.iter_mut().zip(z_l) {
+            *s = v * self.sf;
+        }
+        for (s, &v) in self.z_u.iter_mut().zip(z_u) {
+            *s = v * self.sf;
+        }
+    }
+
+    /// The warm start's duals of the scaled problem (after [`Scaling::scale_duals`]).
+    fn duals<'a>(
+        &'a self,
+        lambda: &'a [f64],
+        z_l: &'a [f64],
+        z_u: &'a [f64],
+    ) -> (&'a [f64], &'a [f64], &'a [f64]) {
+        if self.active {
+            (&self.lambda, &self.z_l, &self.z_u)
+        } else {
+            (lambda, z_l, z_u)
+        }
+    }
+
+    /// The objective's factor and the rows' factors (empty when all are 1), for the
+    /// [`Adapter`].
+    fn factors(&self) -> (f64, &[f64]) {
+        let rows_scaled = self.d.iter().any(|&d| d != 1.0);
+        (self.sf, if rows_scaled { &self.d } else { &[] })
+    }
+
+    /// The solution of the scaled problem in the problem's own terms.
+    fn unscale(&self, sol: &mut Solution) {
+        if !self.active {
+            return;
+        }
+        sol.objective /= self.sf;
+        for ((g, l), &d) in sol.g.iter_mut().zip(sol.lambda.iter_mut()).zip(&self.d) {
+            *g /= d;
+            *l *= d / self.sf;
+        }
+        for z in sol.z_l.iter_mut().chain(sol.z_u.iter_mut()) {
+            *z /= self.sf;
+        }
     }
 }
 
