@@ -2,7 +2,8 @@
 //! a cold solve, warm closed-loop solves along a lap of the real plant, the gradient and
 //! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused
 //! sensitivity workspace, and the final KKT factorisation alone), warm solves for
-//! `N = 30, 60`, and one learning update (100 transitions with their solves and
+//! `N = 30, 60, 120`, each warm lap with the sparse and the stagewise backend of the
+//! Newton matrix, and one learning update (100 transitions with their solves and
 //! sensitivities, the update and the projection).
 //!
 //! `cargo bench --bench mpc` measures; `cargo test --benches` runs each once (CI).
@@ -14,7 +15,7 @@ use rl_rnmpc::Scenario;
 use rl_rnmpc::closed_loop::run_scheme;
 use rl_rnmpc::learn::{LearningConfig, run_learning};
 use rl_rnmpc::mpc::{MpcController, Start, build_ocp, closed_loop_settings};
-use rnmpc_ocp::nlp::Solver;
+use rnmpc_ocp::nlp::{LinearSolverKind, Settings, Solver};
 use rnmpc_ocp::ocp::Scheme;
 use rnmpc_sens::{SensitivityOptions, SensitivityResult, SensitivityWorkspace, compute};
 
@@ -41,20 +42,29 @@ fn cold_solve(c: &mut Criterion) {
     });
 }
 
-/// Warm solves along the states of a closed-loop lap (step k warm-started from k - 1).
-fn warm_lap(c: &mut Criterion, horizon: usize) {
+/// Warm solves along the states of a closed-loop lap (step k warm-started from k - 1),
+/// with the Newton matrix on the given backend.
+fn warm_lap(c: &mut Criterion, horizon: usize, backend: LinearSolverKind) {
     let s = scenario(horizon);
     let steps = s.reference.lap_steps;
-    let lap = run_scheme(&s, Scheme::Robust, &closed_loop_settings(), steps).unwrap();
+    let settings = Settings {
+        linear_solver: backend,
+        ..closed_loop_settings()
+    };
+    let lap = run_scheme(&s, Scheme::Robust, &settings, steps).unwrap();
     let states: Vec<[f64; 3]> = lap.run.steps.iter().map(|r| r.state).collect();
     // Long horizons fail from a cold start at the beginning of the lap (docs/ocp.md):
     // measure from the first step the closed loop solved.
     let first = lap.iterations.iter().position(|&i| i > 0).unwrap_or(0);
-    let mut ctrl = MpcController::new(&s, Scheme::Robust, &closed_loop_settings()).unwrap();
+    let mut ctrl = MpcController::new(&s, Scheme::Robust, &settings).unwrap();
     ctrl.evaluate_v(&states[first], first, Start::Cold, None)
         .unwrap();
     let mut k = first;
-    c.bench_function(&format!("robust N={horizon} warm closed-loop solve"), |b| {
+    let name = match backend {
+        LinearSolverKind::Sparse => format!("robust N={horizon} warm closed-loop solve"),
+        _ => format!("robust N={horizon} warm closed-loop solve (stagewise)"),
+    };
+    c.bench_function(&name, |b| {
         b.iter(|| {
             // The lap's states from `first`, then around again (the wrap-around solve is
             // cold).
@@ -158,10 +168,13 @@ fn learning_update(c: &mut Criterion) {
 fn benches(c: &mut Criterion) {
     learning_update(c);
     cold_solve(c);
-    warm_lap(c, 15);
+    warm_lap(c, 15, LinearSolverKind::Sparse);
+    warm_lap(c, 15, LinearSolverKind::Stagewise);
     sensitivities(c);
-    warm_lap(c, 30);
-    warm_lap(c, 60);
+    for horizon in [30, 60, 120] {
+        warm_lap(c, horizon, LinearSolverKind::Sparse);
+        warm_lap(c, horizon, LinearSolverKind::Stagewise);
+    }
 }
 
 criterion_group! {
