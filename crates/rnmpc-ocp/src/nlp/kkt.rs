@@ -454,12 +454,12 @@ pub(crate) fn inf_norm(v: &[f64]) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::nlp::ldlt::PAIR_FIRST;
 
     /// SplitMix64 numbers in `[-1, 1)`.
-    fn rng(state: &mut u64) -> f64 {
+    pub(crate) fn rng(state: &mut u64) -> f64 {
         *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = *state;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -471,7 +471,7 @@ mod tests {
     /// A random KKT matrix `[[H, J'], [J, -D]]` with a banded pattern: the factor's
     /// inertia against the dense eigenvalues, and the solve against the matrix.
     /// The full symmetric matrix of `kkt`'s lower triangle, row-major.
-    fn dense_of(kkt: &KktMatrix) -> Vec<f64> {
+    pub(crate) fn dense_of<S: LinearSolver>(kkt: &KktMatrix<S>) -> Vec<f64> {
         let n = kkt.dim;
         let mut dense = vec![0.0; n * n];
         for c in 0..n {

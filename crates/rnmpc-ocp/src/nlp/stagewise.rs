@@ -108,6 +108,17 @@ impl StageBlock {
     fn at(&self, i: usize, j: usize) -> usize {
         self.cols[j] + i - first_row(j)
     }
+
+    /// The block's part of a solve's vector `y` (eliminated numbering) into `z`: its own
+    /// nodes, the coupling set, zero padding.
+    #[inline(always)]
+    fn gather(&self, y: &[f64], z: &mut [f64]) {
+        z[..self.own].copy_from_slice(&y[self.start..self.start + self.own]);
+        for (zq, &q) in z[self.own..self.n].iter_mut().zip(&self.coupling) {
+            *zq = y[q];
+        }
+        z[self.n..].fill(0.0);
+    }
 }
 
 /// The block-tridiagonal `L D L^T` over the stages (see the module docs).
@@ -783,11 +794,7 @@ impl StagewiseLdlt {
             let (n, own, st, n_pad) = (s.n, s.own, s.start, s.n_pad);
             let w = &self.values[s.offset..s.offset + s.len];
             let z = &mut self.z[..n_pad];
-            z[..own].copy_from_slice(&y[st..st + own]);
-            for (zq, &q) in z[own..n].iter_mut().zip(&s.coupling) {
-                *zq = y[q];
-            }
-            z[n..].fill(0.0);
+            s.gather(y, z);
             let mut p = 0;
             while p < own {
                 let g = (own - p).min(GROUP);
@@ -836,14 +843,10 @@ impl StagewiseLdlt {
         }
         // backward: L^-T, the same groups of four columns in reverse
         for s in self.stages.iter().rev() {
-            let (n, own, st, n_pad) = (s.n, s.own, s.start, s.n_pad);
+            let (own, st, n_pad) = (s.own, s.start, s.n_pad);
             let w = &self.values[s.offset..s.offset + s.len];
             let z = &mut self.z[..n_pad];
-            z[..own].copy_from_slice(&y[st..st + own]);
-            for (zq, &q) in z[own..n].iter_mut().zip(&s.coupling) {
-                *zq = y[q];
-            }
-            z[n..].fill(0.0);
+            s.gather(y, z);
             let groups = own.div_ceil(GROUP);
             for gi in (0..groups).rev() {
                 let p = gi * GROUP;
@@ -936,16 +939,8 @@ impl LinearSolver for StagewiseLdlt {
 mod tests {
     use super::*;
     use crate::nlp::kkt::KktMatrix;
+    use crate::nlp::kkt::tests::{dense_of, rng};
     use crate::nlp::ldlt::Ldlt;
-
-    fn rng(state: &mut u64) -> f64 {
-        *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = *state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
 
     /// The pattern of an OCP's Newton matrix over `stages` stages: per stage `nx` states
     /// and `nu` inputs (no input at the last stage), `ni` inequality rows on them, and the
@@ -1014,21 +1009,6 @@ mod tests {
             }
         }
         (row, nf, hess, jac, pairs, stage)
-    }
-
-    fn dense_of<S: LinearSolver>(kkt: &KktMatrix<S>) -> Vec<f64> {
-        let n = kkt.dim;
-        let mut dense = vec![0.0; n * n];
-        for c in 0..n {
-            for p in kkt.col_ptr[c]..kkt.col_ptr[c + 1] {
-                let r = kkt.row_idx[p];
-                dense[r * n + c] += kkt.values[p];
-                if r != c {
-                    dense[c * n + r] += kkt.values[p];
-                }
-            }
-        }
-        dense
     }
 
     /// Random values on the pattern: Hessians with a diagonal of either sign (some
