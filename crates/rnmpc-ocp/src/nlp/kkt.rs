@@ -194,6 +194,12 @@ impl<S: LinearSolver> KktMatrix<S> {
         &self.factor
     }
 
+    /// The backend, mutable (tests drive it directly).
+    #[cfg(test)]
+    pub fn backend_mut(&mut self) -> &mut S {
+        &mut self.factor
+    }
+
     /// Number of stored entries of the factor.
     pub fn factor_nnz(&self) -> usize {
         self.factor.factor_nnz()

@@ -511,6 +511,7 @@ impl<S: Simd> StageMatrix<'_, S> {
                 let row = &self.u[(k + t) * PANEL_LD..(k + t) * PANEL_LD + count];
                 ft[..count].copy_from_slice(row);
             }
+            debug_assert!(len.is_multiple_of(S::F64_LANES), "whole vectors per column");
             let (head, tail) = self.w.split_at_mut(self.cs[k]);
             let block = &mut tail[..nt * len];
             let mut c = 0;
@@ -890,6 +891,11 @@ impl pulp::WithSimd for FactorOp<'_> {
     type Output = FactorOutcome;
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) -> FactorOutcome {
+        // the kernels run over whole groups of rows: vectors wider than a group (an
+        // AVX-512 build of pulp) take the scalar path
+        if !GROUP.is_multiple_of(S::F64_LANES) {
+            return self.ldlt.factor_kernel(pulp::Scalar::new(), self.values);
+        }
         self.ldlt.factor_kernel(simd, self.values)
     }
 }
@@ -904,6 +910,9 @@ impl pulp::WithSimd for SolveOp<'_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) {
+        if !GROUP.is_multiple_of(S::F64_LANES) {
+            return self.ldlt.solve_kernel(pulp::Scalar::new(), self.rhs);
+        }
         self.ldlt.solve_kernel(simd, self.rhs);
     }
 }
@@ -1157,6 +1166,43 @@ mod tests {
         };
         assert_eq!(inertia, dense_inertia(&staged));
         assert_eq!((inertia.positive, inertia.negative), (nf, dim - nf));
+    }
+
+    /// The kernels on the machine's vectors and on plain scalars give the same factor
+    /// and the same solution, bit for bit (the results do not depend on the machine).
+    #[test]
+    fn vector_and_scalar_kernels_agree_bit_for_bit() {
+        let (dim, nf, hess, jac, pairs, stage) = ocp_pattern(5, 3, 2, 2);
+        let ineq: Vec<bool> = (nf..dim)
+            .map(|r| !pairs.iter().any(|&(_, pr)| pr == r))
+            .collect();
+        let mut staged: KktMatrix<StagewiseLdlt> =
+            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some(&stage)).unwrap();
+        let mut st = 29u64;
+        fill(&mut staged, nf, &ineq, &mut st);
+        let values = staged.values.clone();
+        let rhs: Vec<f64> = (0..dim).map(|_| rng(&mut st)).collect();
+        let ldlt = staged.backend_mut();
+        let a = ldlt.factor(&values);
+        assert!(matches!(a, FactorOutcome::Ok(_)), "{a:?}");
+        let (fa, da) = (ldlt.values.clone(), ldlt.d.clone());
+        let mut xa = rhs.clone();
+        ldlt.solve_in_place(&mut xa);
+        let b = ldlt.factor_kernel(pulp::Scalar::new(), &values);
+        assert_eq!(a, b);
+        assert!(
+            fa.iter()
+                .zip(&ldlt.values)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        assert!(
+            da.iter()
+                .zip(&ldlt.d)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        let mut xb = rhs.clone();
+        ldlt.solve_kernel(pulp::Scalar::new(), &mut xb);
+        assert!(xa.iter().zip(&xb).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]
