@@ -77,6 +77,9 @@ fn auto_picks_the_backend_and_stagewise_needs_stages() {
     let ocp = robot_ocp(Scheme::Robust);
     let solver = Solver::new(&ocp, settings(LinearSolverKind::Auto)).unwrap();
     assert!(solver.uses_stagewise_backend());
+    // the sizes of the two factors (docs/solver.md, "Linear solvers")
+    let sparse = Solver::new(&ocp, settings(LinearSolverKind::Sparse)).unwrap();
+    eprintln!("robust OCP: stagewise {solver:?}, sparse {sparse:?}");
     let plain = UnicycleTracking::new(20);
     assert!(plain.stages().is_none());
     let solver = Solver::new(&plain, settings(LinearSolverKind::Auto)).unwrap();

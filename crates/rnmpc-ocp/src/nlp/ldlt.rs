@@ -22,7 +22,7 @@ use faer::sparse::SymbolicSparseColMatRef;
 use faer::sparse::linalg::amd;
 
 use super::kkt::NONE;
-use super::linear_solver::{FactorOutcome, Inertia, KktPattern, LinearSolver};
+use super::linear_solver::{FactorOutcome, Inertia, KktPattern, LinearSolver, solve_block};
 use super::types::SolverError;
 
 /// A factor position outside pivot pairs.
@@ -351,14 +351,9 @@ impl Factor {
                     let s11 = self.d[j];
                     if s11.abs() >= ALPHA * yj.abs() {
                         self.block[j] = false;
-                        if s11 == 0.0 {
+                        if !inertia.count_single(s11) {
                             x.fill(0.0);
                             return FactorOutcome::Singular;
-                        }
-                        if s11 > 0.0 {
-                            inertia.positive += 1;
-                        } else {
-                            inertia.negative += 1;
                         }
                         self.dinv[j] = 1.0 / s11;
                         let lkj = yj / s11;
@@ -403,24 +398,13 @@ impl Factor {
                     x.fill(0.0);
                     return FactorOutcome::NonFinite;
                 }
-                if det < 0.0 {
-                    inertia.positive += 1;
-                    inertia.negative += 1;
-                } else if det > 0.0 && d1 + dk > 0.0 {
-                    inertia.positive += 2;
-                } else if det > 0.0 && d1 + dk < 0.0 {
-                    inertia.negative += 2;
-                } else {
+                if !inertia.count_block(det, d1 + dk) {
                     x.fill(0.0);
                     return FactorOutcome::Singular;
                 }
                 continue;
             }
-            if dk > 0.0 {
-                inertia.positive += 1;
-            } else if dk < 0.0 {
-                inertia.negative += 1;
-            } else {
+            if !inertia.count_single(dk) {
                 x.fill(0.0);
                 return FactorOutcome::Singular;
             }
@@ -447,11 +431,14 @@ impl Factor {
         let mut t = 0;
         while t < self.n {
             if self.kind[t] == PAIR_FIRST && self.block[t] {
-                let (d1, d2, e) = (self.d[t], self.d[t + 1], self.off[t]);
-                let det = d1 * d2 - e * e;
-                let (a, b) = (y[t], y[t + 1]);
-                y[t] = (d2 * a - e * b) / det;
-                y[t + 1] = (d1 * b - e * a) / det;
+                let (head, tail) = y.split_at_mut(t + 1);
+                solve_block(
+                    self.d[t],
+                    self.d[t + 1],
+                    self.off[t],
+                    &mut head[t],
+                    &mut tail[0],
+                );
                 t += 2;
             } else {
                 y[t] /= self.d[t];

@@ -22,6 +22,46 @@ pub(crate) struct Inertia {
     pub negative: usize,
 }
 
+impl Inertia {
+    /// Counts a 1x1 pivot `d` by its sign; `false` when it is zero.
+    pub fn count_single(&mut self, d: f64) -> bool {
+        if d > 0.0 {
+            self.positive += 1;
+        } else if d < 0.0 {
+            self.negative += 1;
+        } else {
+            return false;
+        }
+        true
+    }
+
+    /// Counts a 2x2 pivot block by its determinant and trace (one eigenvalue of each
+    /// sign when `det < 0`, two of the trace's sign when `det > 0`); `false` when it is
+    /// singular.
+    pub fn count_block(&mut self, det: f64, trace: f64) -> bool {
+        if det < 0.0 {
+            self.positive += 1;
+            self.negative += 1;
+        } else if det > 0.0 && trace > 0.0 {
+            self.positive += 2;
+        } else if det > 0.0 && trace < 0.0 {
+            self.negative += 2;
+        } else {
+            return false;
+        }
+        true
+    }
+}
+
+/// `(a, b) <- D_b^-1 (a, b)` for a 2x2 pivot block `D_b = [[d1, e], [e, d2]]`.
+#[inline(always)]
+pub(crate) fn solve_block(d1: f64, d2: f64, e: f64, a: &mut f64, b: &mut f64) {
+    let det = d1 * d2 - e * e;
+    let (x, y) = (*a, *b);
+    *a = (d2 * x - e * y) / det;
+    *b = (d1 * y - e * x) / det;
+}
+
 /// Outcome of a numeric factorisation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum FactorOutcome {

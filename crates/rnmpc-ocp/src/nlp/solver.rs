@@ -868,6 +868,8 @@ impl<P: Nlp + ?Sized> Nlp for Adapter<'_, P> {
 struct Scaling {
     /// Whether any factor differs from 1.
     active: bool,
+    /// Whether any row's factor differs from 1.
+    rows_scaled: bool,
     /// The objective's factor.
     sf: f64,
     /// The rows' factors (all 1 unless gradient-based).
@@ -891,6 +893,7 @@ impl Scaling {
     fn new(n: usize, m: usize, nj: usize) -> Self {
         Self {
             active: false,
+            rows_scaled: false,
             sf: 1.0,
             d: vec![1.0; m],
             g_l: vec![0.0; m],
@@ -946,7 +949,11 @@ impl Scaling {
             }
         }
         self.sf *= set.obj_scaling_factor;
-        self.active = self.sf != 1.0 || self.d.iter().any(|&d| d != 1.0);
+        self.rows_scaled = self.d.iter().any(|&d| d != 1.0);
+        self.active = self.sf != 1.0 || self.rows_scaled;
+        if !self.active {
+            return;
+        }
         let (g_l, g_u) = bounds;
         for i in 0..self.d.len() {
             let d = self.d[i];
@@ -999,8 +1006,7 @@ impl Scaling {
     /// The objective's factor and the rows' factors (empty when all are 1), for the
     /// [`Adapter`].
     fn factors(&self) -> (f64, &[f64]) {
-        let rows_scaled = self.d.iter().any(|&d| d != 1.0);
-        (self.sf, if rows_scaled { &self.d } else { &[] })
+        (self.sf, if self.rows_scaled { &self.d } else { &[] })
     }
 
     /// The solution of the scaled problem in the problem's own terms.

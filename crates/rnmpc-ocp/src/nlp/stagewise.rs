@@ -53,7 +53,7 @@
 use pulp::Simd;
 
 use super::kkt::NONE;
-use super::linear_solver::{FactorOutcome, Inertia, KktPattern, LinearSolver};
+use super::linear_solver::{FactorOutcome, Inertia, KktPattern, LinearSolver, solve_block};
 use super::types::SolverError;
 
 /// Bunch and Kaufman's `alpha = (1 + sqrt 17) / 8`, the pivot-pair test's threshold.
@@ -424,18 +424,6 @@ fn dots(w: &[f64], starts: &[usize], z: &[f64], out: &mut [f64; 4]) {
     }
 }
 
-/// Counts the sign of a 1x1 pivot into `inertia`; `false` when it is zero.
-fn count_single(d: f64, inertia: &mut Inertia) -> bool {
-    if d > 0.0 {
-        inertia.positive += 1;
-    } else if d < 0.0 {
-        inertia.negative += 1;
-    } else {
-        return false;
-    }
-    true
-}
-
 /// The pivots of one block (slices of the positions `0..own`).
 struct Pivots<'a> {
     pair_first: &'a [bool],
@@ -656,15 +644,7 @@ fn eliminate<S: Simd>(
                     if !det.is_finite() {
                         return FactorOutcome::NonFinite;
                     }
-                    let trace = s11 + s22;
-                    if det < 0.0 {
-                        inertia.positive += 1;
-                        inertia.negative += 1;
-                    } else if det > 0.0 && trace > 0.0 {
-                        inertia.positive += 2;
-                    } else if det > 0.0 && trace < 0.0 {
-                        inertia.negative += 2;
-                    } else {
+                    if !inertia.count_block(det, s11 + s22) {
                         return FactorOutcome::Singular;
                     }
                     piv.block[j] = true;
@@ -690,7 +670,7 @@ fn eliminate<S: Simd>(
             if !dj.is_finite() {
                 return FactorOutcome::NonFinite;
             }
-            if !count_single(dj, inertia) {
+            if !inertia.count_single(dj) {
                 return FactorOutcome::Singular;
             }
             piv.d[j] = dj;
@@ -712,7 +692,7 @@ fn eliminate<S: Simd>(
                 if !dq.is_finite() {
                     return FactorOutcome::NonFinite;
                 }
-                if !count_single(dq, inertia) {
+                if !inertia.count_single(dq) {
                     return FactorOutcome::Singular;
                 }
                 piv.d[j + 1] = dq;
@@ -831,11 +811,14 @@ impl StagewiseLdlt {
         let mut p = 0;
         while p < self.dim {
             if self.block[p] {
-                let (d1, d2, e) = (self.d[p], self.d[p + 1], self.off[p]);
-                let det = d1 * d2 - e * e;
-                let (a, b) = (y[p], y[p + 1]);
-                y[p] = (d2 * a - e * b) / det;
-                y[p + 1] = (d1 * b - e * a) / det;
+                let (head, tail) = y.split_at_mut(p + 1);
+                solve_block(
+                    self.d[p],
+                    self.d[p + 1],
+                    self.off[p],
+                    &mut head[p],
+                    &mut tail[0],
+                );
                 p += 2;
             } else {
                 y[p] /= self.d[p];
