@@ -75,8 +75,8 @@ fn gradient_based_scaling_on_the_hs_collection() {
 
 /// A scaled solve returns the problem's own solution: the objective, the constraint
 /// values and the multipliers satisfy the unscaled stationarity `grad f + J' lambda -
-/// z_l + z_u = 0`; a warm start from it converges at once; the final KKT system is
-/// refused; `obj_scaling_factor` alone scales too.
+/// z_l + z_u = 0`; the final KKT system is the unscaled problem's; a warm start from it
+/// converges at once; `obj_scaling_factor` alone scales too.
 #[test]
 fn a_scaled_solve_returns_the_unscaled_solution() {
     let mut problems = hock_schittkowski();
@@ -115,7 +115,29 @@ fn a_scaled_solve_returns_the_unscaled_solution() {
         for (x, y) in a.z_l.iter().zip(&b.z_l) {
             assert!((x - y).abs() < 1e-5 * (1.0 + x.abs()), "z_l: {x} vs {y}");
         }
-        assert!(scaled.final_kkt().is_err());
+        // the final KKT system is the problem's own: its entries are those of the
+        // unscaled solve's (but for the barrier terms of active bounds, which grow as the
+        // final mu shrinks and differ between the two runs)
+        {
+            let k_a = plain.final_kkt().unwrap().matrix;
+            let k_b = scaled.final_kkt().unwrap().matrix;
+            assert_eq!(k_a.col_ptr, k_b.col_ptr);
+            assert_eq!(k_a.row_idx, k_b.row_idx);
+            let mut compared = 0;
+            for (x, y) in k_a.values.iter().zip(k_b.values) {
+                if x.abs().max(y.abs()) < 1e3 {
+                    compared += 1;
+                    assert!(
+                        (x - y).abs() < 1e-5 * (1.0 + x.abs()),
+                        "{method:?} {factor}: final KKT entry {x} vs {y}"
+                    );
+                }
+            }
+            assert!(
+                compared >= k_a.values.len() / 2,
+                "{compared} entries compared"
+            );
+        }
         // a warm start from the unscaled solution is a solution of the scaled problem
         let warm = WarmStart::from_solution(&b);
         scaled

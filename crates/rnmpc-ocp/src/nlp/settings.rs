@@ -231,8 +231,8 @@ pub struct Settings {
     /// measurements of `docs/solver.md`, "NLP scaling"). The iteration, its tolerances
     /// and its log are those of the scaled problem; the [`super::Solution`] is unscaled
     /// (objective, constraint values, multipliers); a warm start is given and returned
-    /// unscaled. The final KKT system of a scaled solve is not offered to the
-    /// sensitivities ([`super::Solver::final_kkt`] refuses it).
+    /// unscaled, and so is the final KKT system ([`super::Solver::final_kkt`]: that of
+    /// the problem itself, so that sensitivities do not see the scaling).
     pub nlp_scaling_method: NlpScalingMethod,
     /// Gradients above this max-norm are scaled down to it (IPOPT
     /// `nlp_scaling_max_gradient`, 100).

@@ -109,8 +109,6 @@ fn next_stamp() -> u64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum FinalState {
     Unavailable,
-    /// The last solve iterated on a scaled problem.
-    Scaled,
     /// The last solve ran with `Settings::final_kkt = false`.
     NotRequested,
     Pending,
@@ -622,7 +620,6 @@ impl Solver {
             }
             _ => None,
         };
-        let scaled = self.scaling.active;
         let set = &self.settings;
         let mut ctx = RunCtx {
             start,
@@ -683,8 +680,6 @@ impl Solver {
         let finite = self.outer.finite_iterate();
         if !self.settings.final_kkt {
             self.final_kkt = FinalState::NotRequested;
-        } else if scaled {
-            self.final_kkt = FinalState::Scaled;
         } else if finite && status != Status::InvalidNumber && self.outer.evaluate_hessian(prob) {
             self.final_kkt = FinalState::Pending;
         }
@@ -757,14 +752,13 @@ impl Solver {
                     "the solve ran with Settings::final_kkt = false",
                 ));
             }
-            FinalState::Scaled => {
-                return Err(SolverError::KktUnavailable(
-                    "the solve iterated on a scaled problem (Settings::nlp_scaling_method, obj_scaling_factor)",
-                ));
-            }
             FinalState::Assembled(version) => version,
             FinalState::Pending => {
                 self.outer.assemble_exact_kkt();
+                if self.scaling.active {
+                    let (sf, d) = self.scaling.factors();
+                    self.outer.unscale_exact_kkt(sf, d);
+                }
                 let version = next_stamp();
                 self.final_kkt = FinalState::Assembled(version);
                 version

@@ -109,6 +109,34 @@ impl Ipm {
         self.assemble(true, true, 0.0, 0.0);
     }
 
+    /// Turns the exact KKT matrix of a scaled problem (objective times `sf`, row `i` times
+    /// `d[i]`; `d` empty when no row is scaled) into that of the problem itself, at the
+    /// same point and with the unscaled multipliers.
+    ///
+    /// The scaled problem's blocks are `sf (W + Sigma_x)`, `D J` and
+    /// `-D^2 / (sf Sigma_s)` (its multipliers are `y_s = sf y / d`, so its Lagrangian is
+    /// `sf` times the problem's and its slack barrier terms `sf Sigma_s / d^2`): with
+    /// `P = diag(I, sf D^-1)`, `K = P K_s P / sf`, one factor per entry.
+    pub fn unscale_exact_kkt(&mut self, sf: f64, d: &[f64]) {
+        let nf = self.nf;
+        let kkt = &mut self.kkt;
+        let factor = |idx: usize| {
+            if idx < nf {
+                1.0
+            } else if d.is_empty() {
+                sf
+            } else {
+                sf / d[self.act[idx - nf]]
+            }
+        };
+        for c in 0..kkt.dim {
+            let fc = factor(c) / sf;
+            for p in kkt.col_ptr[c]..kkt.col_ptr[c + 1] {
+                kkt.values[p] *= fc * factor(kkt.row_idx[p]);
+            }
+        }
+    }
+
     /// The matrix assembled by [`Ipm::assemble_exact_kkt`], with the free index of each
     /// variable and the active index of each row ([`NONE`] outside the system).
     pub fn final_matrix(&self) -> (KktMatrixRef<'_>, &[usize], &[usize]) {
