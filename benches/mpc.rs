@@ -3,8 +3,8 @@
 //! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused
 //! sensitivity workspace, and the final KKT factorisation alone), warm solves for
 //! `N = 30, 60, 120`, each warm lap with the sparse and the stagewise backend of the
-//! Newton matrix, and one learning update (100 transitions with their solves and
-//! sensitivities, the update and the projection).
+//! Newton matrix, per solve and per interior-point iteration, and one learning update
+//! (100 transitions with their solves and sensitivities, the update and the projection).
 //!
 //! `cargo bench --bench mpc` measures; `cargo test --benches` runs each once (CI).
 
@@ -60,19 +60,63 @@ fn warm_lap(c: &mut Criterion, horizon: usize, backend: LinearSolverKind) {
     ctrl.evaluate_v(&states[first], first, Start::Cold, None)
         .unwrap();
     let mut k = first;
-    let name = match backend {
-        LinearSolverKind::Sparse => format!("robust N={horizon} warm closed-loop solve"),
-        _ => format!("robust N={horizon} warm closed-loop solve (stagewise)"),
+    let suffix = match backend {
+        LinearSolverKind::Sparse => "",
+        _ => " (stagewise)",
     };
-    c.bench_function(&name, |b| {
-        b.iter(|| {
-            // The lap's states from `first`, then around again (the wrap-around solve is
-            // cold).
-            k = if k + 1 == steps { first } else { k + 1 };
-            let e = ctrl.evaluate_v(&states[k], k, Start::Warm, None).unwrap();
-            black_box(e.value)
-        })
-    });
+    // The lap's states from `first`, then around again (the wrap-around solve is cold).
+    c.bench_function(
+        &format!("robust N={horizon} warm closed-loop solve{suffix}"),
+        |b| {
+            b.iter(|| {
+                k = if k + 1 == steps { first } else { k + 1 };
+                let e = ctrl.evaluate_v(&states[k], k, Start::Warm, None).unwrap();
+                black_box(e.value)
+            })
+        },
+    );
+    // The cost of one interior-point iteration: eight warm solves spread over the lap,
+    // each started from the memory the lap left before it (bit for bit the lap's solve),
+    // repeated in whole rounds; the solves' time divided by their iterations. Unlike the
+    // lap's solves, the work per round is fixed, so that the horizons compare.
+    let picks: Vec<usize> = (0..8)
+        .map(|j| first + 1 + j * (steps - first - 2) / 8)
+        .collect();
+    let mut probe = MpcController::new(&s, Scheme::Robust, &settings).unwrap();
+    probe
+        .evaluate_v(&states[first], first, Start::Cold, None)
+        .unwrap();
+    let mut memories = Vec::new();
+    for step in first + 1..=picks[7] {
+        if picks.contains(&step) {
+            memories.push((step, probe.warm_memory(false)));
+        }
+        probe
+            .evaluate_v(&states[step], step, Start::Warm, None)
+            .unwrap();
+    }
+    c.bench_function(
+        &format!("robust N={horizon} warm time per IPM iteration{suffix}"),
+        |b| {
+            b.iter_custom(|iters| {
+                let (mut done, mut solves) = (0u64, 0usize);
+                let mut time = std::time::Duration::ZERO;
+                while done < iters || solves % memories.len() != 0 {
+                    let (step, memory) = &memories[solves % memories.len()];
+                    probe.restore_warm_memory(false, memory).unwrap();
+                    let start = std::time::Instant::now();
+                    let e = probe
+                        .evaluate_v(&states[*step], *step, Start::Warm, None)
+                        .unwrap();
+                    time += start.elapsed();
+                    black_box(e.value);
+                    done += e.iterations.max(1) as u64;
+                    solves += 1;
+                }
+                time.mul_f64(iters as f64 / done as f64)
+            })
+        },
+    );
 }
 
 fn sensitivities(c: &mut Criterion) {
