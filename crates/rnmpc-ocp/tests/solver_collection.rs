@@ -2,7 +2,9 @@
 //! (both barrier strategies) and on the outcome problems (infeasible, unbounded,
 //! degenerate, NaN callbacks, fixed variables, range constraints).
 
-use rnmpc_ocp::nlp::{AdaptiveMuOracle, MuStrategy, PivotPairs, Settings, Solver, Status};
+use rnmpc_ocp::nlp::{
+    AdaptiveMuOracle, BoundMultInitMethod, MuStrategy, PivotPairs, Settings, Solver, Status,
+};
 use rnmpc_ocp::test_problems::hock_schittkowski;
 use rnmpc_ocp::test_problems::outcome::{Expected, outcome_problems};
 
@@ -67,15 +69,20 @@ fn run_collection(strategy: MuStrategy) -> (usize, usize, Vec<String>) {
 }
 
 fn run_collection_with(strategy: MuStrategy, pairs: PivotPairs) -> (usize, usize, Vec<String>) {
+    run_collection_settings(&Settings {
+        mu_strategy: strategy,
+        pivot_pairs: pairs,
+        ..Settings::default()
+    })
+}
+
+fn run_collection_settings(settings: &Settings) -> (usize, usize, Vec<String>) {
+    let strategy = settings.mu_strategy;
     let mut failures = Vec::new();
     let mut total_iter = 0;
     let mut count = 0;
     for mut p in hock_schittkowski() {
-        let settings = Settings {
-            mu_strategy: strategy,
-            pivot_pairs: pairs,
-            ..Settings::default()
-        };
+        let settings = settings.clone();
         let mut solver = Solver::new(&*p.problem, settings).expect("valid problem");
         let sol = solver.solve(&mut *p.problem, None).expect("solve runs");
         count += 1;
@@ -123,6 +130,24 @@ fn hock_schittkowski_unbounded_pivot_pairs() {
     for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
         let (count, iters, failures) = run_collection_with(strategy, PivotPairs::Unbounded);
         eprintln!("{strategy:?}, unbounded pairs: {count} problems, {iters} iterations");
+        all.extend(failures);
+    }
+    assert!(all.is_empty(), "failures:\n{all:#?}");
+}
+
+/// IPOPT's `bound_mult_init_method = mu-based` (`z0 = mu_init / slack`) reaches the
+/// published optima too, with both barrier updates (`docs/solver.md`, "Iterations by
+/// strategy and oracle", compares its totals with the default's).
+#[test]
+fn hock_schittkowski_mu_based_bound_multipliers() {
+    let mut all = Vec::new();
+    for strategy in [MuStrategy::Monotone, MuStrategy::Adaptive] {
+        let (count, iters, failures) = run_collection_settings(&Settings {
+            mu_strategy: strategy,
+            bound_mult_init_method: BoundMultInitMethod::MuBased,
+            ..Settings::default()
+        });
+        eprintln!("{strategy:?}, mu-based bound multipliers: {count} problems, {iters} iterations");
         all.extend(failures);
     }
     assert!(all.is_empty(), "failures:\n{all:#?}");
