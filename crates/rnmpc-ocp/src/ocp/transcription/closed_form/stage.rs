@@ -19,8 +19,7 @@ where
     }
 
     /// The stage rows' Jacobian (row-major, `nz` columns) in closed form: the `(x, u)`
-    /// columns and the `Sigma` columns (the latter with the arithmetic of the AD
-    /// reference's `Core::sigma_columns`, `reference_ad.rs`).
+    /// columns and the `Sigma` columns.
     pub(in crate::ocp::transcription) fn rows_jacobian_y(
         &self,
         k: usize,
@@ -508,8 +507,8 @@ where
     /// The `Sigma_k` columns (from `ny`) of the dynamics rows (zero) and of the covariance
     /// rows, `d(A Sigma A')_ij / dSigma_ab = -(A_ia A_jb + A_ib A_ja)` (`A_ia A_ja` on the
     /// diagonal), into `out` (rows `0..nx + ns`, `nz` columns); `src` holds
-    /// `[f | df/dx | df/du | df/dd]`. `A` is summed as in `Core::sigma_columns`
-    /// (`df/dx - sum(df/du K)`, the rounding the closed loop was tuned with).
+    /// `[f | df/dx | df/du | df/dd]`. `A` is summed as `df/dx - sum(df/du K)`, the
+    /// rounding the closed loop was tuned with.
     fn covariance_sigma_columns<D: Dims>(
         &self,
         dims: D,
