@@ -21,7 +21,7 @@
 //! it) are part of the pattern: the backend pivots each pair together where needed.
 
 use super::ldlt::{FactorParts, Ldlt};
-use super::linear_solver::{FactorOutcome, KktPattern, LinearSolver};
+use super::linear_solver::{FactorOutcome, KktPattern, LinearSolver, Staged};
 use super::types::SolverError;
 
 /// Marker for "no slot" in the index maps.
@@ -70,7 +70,7 @@ impl<S: LinearSolver> KktMatrix<S> {
         hess: &[(usize, usize)],
         jac: &[(usize, usize)],
         pivot_pairs: &[(usize, usize)],
-        stage: Option<&[usize]>,
+        stage: Option<(&[usize], Staged)>,
     ) -> Result<Self, SolverError> {
         // (col, row) pairs of the lower triangle
         let mut pairs: Vec<(usize, usize)> = Vec::with_capacity(dim + hess.len() + jac.len());
@@ -127,7 +127,7 @@ impl<S: LinearSolver> KktMatrix<S> {
         col_ptr: Vec<usize>,
         row_idx: Vec<usize>,
         pivot_pairs: &[(usize, usize)],
-        stage: Option<&[usize]>,
+        stage: Option<(&[usize], Staged)>,
     ) -> Result<Self, SolverError> {
         let find = |r: usize, c: usize| -> usize {
             let (lo, hi) = (col_ptr[c], col_ptr[c + 1]);
@@ -167,7 +167,8 @@ impl<S: LinearSolver> KktMatrix<S> {
             row_idx: &row_idx,
             pivot_pairs,
             partner: &partner,
-            stage,
+            stage: stage.map(|(s, _)| s),
+            staged: stage.map_or(Staged::Blocks, |(_, b)| b),
         })?;
         Ok(Self {
             dim,

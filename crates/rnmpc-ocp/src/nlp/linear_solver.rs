@@ -10,6 +10,7 @@
 //! iteration's choice between them, made once per structure.
 
 use super::ldlt::Ldlt;
+use super::riccati::RiccatiLdlt;
 use super::stagewise::StagewiseLdlt;
 use super::types::SolverError;
 
@@ -92,6 +93,18 @@ pub(crate) struct KktPattern<'a> {
     pub partner: &'a [usize],
     /// The stage of each node, when the problem declares stages.
     pub stage: Option<&'a [usize]>,
+    /// Which backend over the stages [`Backend`] builds when there are stages.
+    pub staged: Staged,
+}
+
+/// The backends over stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub(crate) enum Staged {
+    /// The block-tridiagonal `L D L^T` with dense stage blocks ([`StagewiseLdlt`]).
+    #[default]
+    Blocks,
+    /// The Riccati recursion ([`RiccatiLdlt`]).
+    Riccati,
 }
 
 /// A backend of the KKT system.
@@ -123,6 +136,8 @@ pub(crate) enum Backend {
     Sparse(Ldlt),
     /// Block-tridiagonal `L D L^T` over the stages.
     Stagewise(StagewiseLdlt),
+    /// The Riccati recursion over the stages, with a sparse fallback.
+    Riccati(Box<RiccatiLdlt>),
 }
 
 impl Backend {
@@ -130,12 +145,28 @@ impl Backend {
     pub fn is_stagewise(&self) -> bool {
         matches!(self, Self::Stagewise(_))
     }
+
+    /// Whether this is the Riccati backend.
+    pub fn is_riccati(&self) -> bool {
+        matches!(self, Self::Riccati(_))
+    }
+
+    /// The Riccati backend's fallback factorisations (0 for the others).
+    pub fn fallbacks(&self) -> usize {
+        match self {
+            Self::Riccati(r) => r.fallbacks(),
+            _ => 0,
+        }
+    }
 }
 
 impl LinearSolver for Backend {
     fn analyse(pattern: &KktPattern<'_>) -> Result<Self, SolverError> {
         Ok(if pattern.stage.is_some() {
-            Self::Stagewise(StagewiseLdlt::analyse(pattern)?)
+            match pattern.staged {
+                Staged::Blocks => Self::Stagewise(StagewiseLdlt::analyse(pattern)?),
+                Staged::Riccati => Self::Riccati(Box::new(RiccatiLdlt::analyse(pattern)?)),
+            }
         } else {
             Self::Sparse(Ldlt::analyse(pattern)?)
         })
@@ -145,6 +176,7 @@ impl LinearSolver for Backend {
         match self {
             Self::Sparse(s) => s.factor(values),
             Self::Stagewise(s) => s.factor(values),
+            Self::Riccati(s) => s.factor(values),
         }
     }
 
@@ -152,6 +184,7 @@ impl LinearSolver for Backend {
         match self {
             Self::Sparse(s) => s.solve_in_place(rhs),
             Self::Stagewise(s) => s.solve_in_place(rhs),
+            Self::Riccati(s) => s.solve_in_place(rhs),
         }
     }
 
@@ -159,6 +192,7 @@ impl LinearSolver for Backend {
         match self {
             Self::Sparse(s) => s.factor_nnz(),
             Self::Stagewise(s) => s.factor_nnz(),
+            Self::Riccati(s) => s.factor_nnz(),
         }
     }
 }

@@ -28,6 +28,7 @@ mod ldlt;
 mod linear_solver;
 pub mod problem;
 mod resto;
+mod riccati;
 mod settings;
 mod solver;
 mod stagewise;

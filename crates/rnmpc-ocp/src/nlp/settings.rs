@@ -101,8 +101,15 @@ pub enum LinearSolverKind {
     /// between stages that are not adjacent, a pivot pair across stages), is refused
     /// when the solver is built.
     Stagewise,
-    /// The stagewise backend when the problem declares stages that fit it, the sparse
-    /// backend otherwise.
+    /// The Riccati recursion over the stages the problem declares: states defined by
+    /// rows from the previous stage, inputs, leaf rows and leaf variables (the OCP
+    /// transcription's structure), factorised stage by stage on small dense blocks, with
+    /// the sparse backend as the fallback of a factorisation the recursion cannot take
+    /// (a zero pivot, a regularised equality row); a problem without stages, or whose
+    /// structure does not fit, is refused when the solver is built.
+    Riccati,
+    /// The Riccati backend where the problem's stages fit it, else the stagewise backend
+    /// where they fit that, else the sparse backend.
     Auto,
 }
 

@@ -276,10 +276,14 @@ impl Solver {
                     });
                 }
             }
-        } else if settings.linear_solver == LinearSolverKind::Stagewise {
-            return Err(SolverError::SymbolicFactorization(
-                "the stagewise linear solver needs a problem that declares its stages".into(),
-            ));
+        } else if matches!(
+            settings.linear_solver,
+            LinearSolverKind::Stagewise | LinearSolverKind::Riccati
+        ) {
+            return Err(SolverError::SymbolicFactorization(format!(
+                "the {:?} linear solver needs a problem that declares its stages",
+                settings.linear_solver
+            )));
         }
         let outer = Ipm::new(
             n,
@@ -369,10 +373,16 @@ impl Solver {
     /// [`SolverError::InvalidSetting`] from [`Settings::validate`].
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SolverError> {
         settings.validate()?;
-        if self.stages.is_none() && settings.linear_solver == LinearSolverKind::Stagewise {
-            return Err(SolverError::SymbolicFactorization(
-                "the stagewise linear solver needs a problem that declares its stages".into(),
-            ));
+        if self.stages.is_none()
+            && matches!(
+                settings.linear_solver,
+                LinearSolverKind::Stagewise | LinearSolverKind::Riccati
+            )
+        {
+            return Err(SolverError::SymbolicFactorization(format!(
+                "the {:?} linear solver needs a problem that declares its stages",
+                settings.linear_solver
+            )));
         }
         let previous = (self.settings.pivot_pairs, self.settings.linear_solver);
         let wanted = (settings.pivot_pairs, settings.linear_solver);
@@ -443,6 +453,20 @@ impl Solver {
     /// ([`LinearSolverKind`]).
     pub fn uses_stagewise_backend(&self) -> bool {
         self.outer.uses_stagewise_backend()
+    }
+
+    /// The backend that factorises the outer workspace's Newton matrix:
+    /// [`LinearSolverKind::Sparse`], [`LinearSolverKind::Stagewise`] or
+    /// [`LinearSolverKind::Riccati`] (what [`LinearSolverKind::Auto`] chose).
+    pub fn linear_solver_in_use(&self) -> LinearSolverKind {
+        self.outer.linear_solver_in_use()
+    }
+
+    /// The factorisations of the outer workspace that the Riccati backend handed to its
+    /// sparse fallback (a zero pivot, a regularised equality row), since the workspace
+    /// was built.
+    pub fn riccati_fallbacks(&self) -> usize {
+        self.outer.riccati_fallbacks()
     }
 
     fn rebuild(&mut self) -> Result<(), SolverError> {

@@ -933,6 +933,7 @@ mod tests {
     use crate::nlp::kkt::KktMatrix;
     use crate::nlp::kkt::tests::{dense_of, rng};
     use crate::nlp::ldlt::Ldlt;
+    use crate::nlp::linear_solver::Staged;
 
     /// The pattern of an OCP's Newton matrix over `stages` stages: per stage `nx` states
     /// and `nu` inputs (no input at the last stage), `ni` inequality rows on them, and the
@@ -1055,8 +1056,15 @@ mod tests {
                             let pairs = if with_pairs { pairs } else { Vec::new() };
                             let mut sparse: KktMatrix<Ldlt> =
                                 KktMatrix::new(dim, nf, &hess, &jac, &pairs, None).unwrap();
-                            let mut staged: KktMatrix<StagewiseLdlt> =
-                                KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some(&stage)).unwrap();
+                            let mut staged: KktMatrix<StagewiseLdlt> = KktMatrix::new(
+                                dim,
+                                nf,
+                                &hess,
+                                &jac,
+                                &pairs,
+                                Some((&stage, Staged::Blocks)),
+                            )
+                            .unwrap();
                             assert_eq!(staged.backend().num_stages(), stages);
                             fill(&mut sparse, nf, &ineq, &mut st);
                             if !with_pairs {
@@ -1117,7 +1125,7 @@ mod tests {
     fn an_input_that_acts_only_through_the_dynamics_has_a_pivot() {
         let (dim, nf, hess, jac, pairs, stage) = ocp_pattern(3, 1, 1, 0);
         let mut staged: KktMatrix<StagewiseLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some(&stage)).unwrap();
+            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some((&stage, Staged::Blocks))).unwrap();
         // states with cost 1, inputs with none, no cross terms; x_{k+1} = x_k + u_k
         for v in staged.values.iter_mut() {
             *v = 0.0;
@@ -1160,7 +1168,7 @@ mod tests {
             .map(|r| !pairs.iter().any(|&(_, pr)| pr == r))
             .collect();
         let mut staged: KktMatrix<StagewiseLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some(&stage)).unwrap();
+            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some((&stage, Staged::Blocks))).unwrap();
         let mut st = 29u64;
         fill(&mut staged, nf, &ineq, &mut st);
         let values = staged.values.clone();
@@ -1194,8 +1202,15 @@ mod tests {
         let (dim, nf, hess, mut jac, pairs, stage) = ocp_pattern(3, 2, 1, 1);
         let last_row = dim - 1;
         jac.push((last_row, 0));
-        let e = KktMatrix::<StagewiseLdlt>::new(dim, nf, &hess, &jac, &pairs, Some(&stage))
-            .unwrap_err();
+        let e = KktMatrix::<StagewiseLdlt>::new(
+            dim,
+            nf,
+            &hess,
+            &jac,
+            &pairs,
+            Some((&stage, Staged::Blocks)),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("not adjacent"), "{e}");
         // a pivot pair across stages
         let (dim, nf, hess, jac, mut pairs, stage) = ocp_pattern(3, 2, 1, 0);
@@ -1204,12 +1219,26 @@ mod tests {
         pairs[0] = (x0, r1);
         pairs[2] = (x1, r0);
         let jac2: Vec<(usize, usize)> = jac.iter().copied().chain([(r1, x0), (r0, x1)]).collect();
-        let e = KktMatrix::<StagewiseLdlt>::new(dim, nf, &hess, &jac2, &pairs, Some(&stage))
-            .unwrap_err();
+        let e = KktMatrix::<StagewiseLdlt>::new(
+            dim,
+            nf,
+            &hess,
+            &jac2,
+            &pairs,
+            Some((&stage, Staged::Blocks)),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("spans stages"), "{e}");
         // a stage vector of the wrong length
-        let e = KktMatrix::<StagewiseLdlt>::new(dim, nf, &hess, &jac, &[], Some(&stage[1..]))
-            .unwrap_err();
+        let e = KktMatrix::<StagewiseLdlt>::new(
+            dim,
+            nf,
+            &hess,
+            &jac,
+            &[],
+            Some((&stage[1..], Staged::Blocks)),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("dimension"), "{e}");
     }
 
@@ -1217,7 +1246,7 @@ mod tests {
     fn non_finite_values_and_zero_pivots_are_reported() {
         let (dim, nf, hess, jac, pairs, stage) = ocp_pattern(3, 2, 1, 1);
         let mut staged: KktMatrix<StagewiseLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some(&stage)).unwrap();
+            KktMatrix::new(dim, nf, &hess, &jac, &pairs, Some((&stage, Staged::Blocks))).unwrap();
         // all zero: the first pivot pair's block is singular
         assert_eq!(staged.factor(), FactorOutcome::Singular);
         let mut st = 5u64;

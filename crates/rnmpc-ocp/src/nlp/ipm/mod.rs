@@ -45,7 +45,7 @@
 use std::time::Instant;
 
 use super::kkt::{KktMatrix, NONE, inf_norm};
-use super::linear_solver::{Backend, FactorOutcome};
+use super::linear_solver::{Backend, FactorOutcome, Staged};
 use super::problem::{INFINITE_BOUND, Nlp, Stages};
 use super::settings::{
     AdaptiveMuOracle, BoundMultInitMethod, LinearSolverKind, MuStrategy, PivotPairs, Settings,
@@ -421,15 +421,17 @@ impl Ipm {
                 vars.chain(act.iter().map(|&i| st.constraint[i])).collect()
             })
         });
-        let kkt = match (&node_stage, stages) {
-            (Some(node_stage), Some((_, kind))) => {
-                match KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, Some(node_stage)) {
-                    Ok(kkt) => kkt,
-                    Err(e) if kind == LinearSolverKind::Stagewise => return Err(e),
-                    Err(_) => KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, None)?,
-                }
-            }
-            _ => KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, None)?,
+        let build = |staged: Option<Staged>| {
+            let stage = staged.and_then(|b| node_stage.as_deref().map(|st| (st, b)));
+            KktMatrix::new(nf + ma, nf, &hess, &jac, &kkt_pairs, stage)
+        };
+        let kkt = match stages.map(|(_, kind)| kind) {
+            Some(LinearSolverKind::Stagewise) => build(Some(Staged::Blocks))?,
+            Some(LinearSolverKind::Riccati) => build(Some(Staged::Riccati))?,
+            Some(LinearSolverKind::Auto) => build(Some(Staged::Riccati))
+                .or_else(|_| build(Some(Staged::Blocks)))
+                .or_else(|_| build(None))?,
+            _ => build(None)?,
         };
         let dim = nf + ma;
         let z = |len: usize| vec![0.0; len];

@@ -24,6 +24,23 @@ impl Ipm {
         self.kkt.backend().is_stagewise()
     }
 
+    /// The backend factorising the KKT matrix.
+    pub fn linear_solver_in_use(&self) -> LinearSolverKind {
+        let b = self.kkt.backend();
+        if b.is_stagewise() {
+            LinearSolverKind::Stagewise
+        } else if b.is_riccati() {
+            LinearSolverKind::Riccati
+        } else {
+            LinearSolverKind::Sparse
+        }
+    }
+
+    /// Factorisations the Riccati backend handed to its sparse fallback.
+    pub fn riccati_fallbacks(&self) -> usize {
+        self.kkt.backend().fallbacks()
+    }
+
     /// Statistics of the last run.
     pub fn statistics(&self) -> Statistics {
         self.stats

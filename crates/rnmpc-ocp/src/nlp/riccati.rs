@@ -1,0 +1,1123 @@
+//! The Riccati backend of the KKT system: for a problem whose stages have an optimal
+//! control problem's structure, the Newton matrix factorised as a backward Riccati
+//! recursion on small dense blocks, with the sparse backend ([`Ldlt`]) as the exact
+//! fallback of a factorisation the recursion cannot take.
+//!
+//! **Structure** (checked by the analysis from the pattern and the stage of every node,
+//! stages numbered `0..K`). The nodes of stage `k` split into
+//!
+//! * the *defining rows* `D_k`: rows with exactly one neighbour in stage `k`, a variable,
+//!   and every other neighbour a variable of stage `k - 1` (at stage 0: rows with one
+//!   neighbour); their own-stage neighbours, all distinct, are the stage's *states*
+//!   `S_k` (`x_k` and `Sigma_k` of the OCP, defined by the dynamics and covariance rows;
+//!   `x_0` by the initial rows);
+//! * the *leaf rows* `R_k`: the other rows, whose neighbours are all variables of stage
+//!   `k` (the obstacle rows);
+//! * the *leaf variables* `Z_k`: variables outside `S_k` whose neighbours are all leaf
+//!   rows (the slacks `zeta_k`);
+//! * the *inputs* `U_k`: the other variables of stage `k`.
+//!
+//! `V_k = S_k + U_k` may be adjacent to `V_k`, `R_k` and `D_{k+1}` only. So, with
+//! `E_k` the diagonal of the defining rows' entries on their states and `C_k` their
+//! entries on `V_{k-1}`, the stage's part of `K` is
+//!
+//! ```text
+//!   [ Z_zz  Z_zr'              ]
+//!   [ Z_zr  -Delta   K_rv      ]        zeta, obstacle rows
+//!   [       K_rv'    P_k   E_k ]        (x, u, Sigma) and
+//!   [                E_k   0    C_k ]   the rows that define x_k, Sigma_k
+//! ```
+//!
+//! and eliminating it is one step of a Riccati recursion: the leaf variables (1x1
+//! pivots), the leaf rows (a dense `L D L'` of their Schur block, then
+//! `P_k -= K_rv' R^-1 K_rv`), the inputs (`P_uu = L D L'`, then
+//! `P'_k = P_ss - P_su P_uu^-1 P_us`), and the states with their defining rows, whose
+//! block `[[P'_k, E_k], [E_k, 0]]` has the inertia `(|S_k|, |S_k|)` whatever `P'_k` is
+//! and passes `C~_k' P'_k C~_k` (`C~_k = E_k^-1 C_k`) to `P_{k-1}`: the cost-to-go
+//! `A' P A`. Every pivot's sign is counted, so the inertia is exact (Haynsworth), as the
+//! interior-point iteration's inertia correction needs.
+//!
+//! **Fallback.** The recursion pivots without choice. A factorisation in which a pivot
+//! is zero, or a defining row carries a diagonal (the inertia correction's `-delta_c`),
+//! is handed whole to the sparse backend analysed alongside, and the solves use that
+//! factor until the next factorisation; [`RiccatiLdlt::fallbacks`] counts them.
+//!
+//! **Cost.** Per stage about `|V|^2 |R| + |S|^2 |V_prev| + |V_prev|^2 |S|` multiply-adds
+//! (about 2.6e3 for the robot's robust OCP: `|S| = 9`, `|U| = 2`, `|R| = 3`), linear in
+//! the horizon. All buffers are allocated by the analysis.
+
+use super::kkt::NONE;
+use super::ldlt::Ldlt;
+use super::linear_solver::{FactorOutcome, Inertia, KktPattern, LinearSolver};
+use super::types::SolverError;
+
+/// Where a slot of `K` goes in the stage blocks.
+#[derive(Debug, Clone, Copy)]
+enum Dest {
+    /// Entry `(a, b)` of `P_k` (and `(b, a)`).
+    P(u32, u32, u32),
+    /// Diagonal of leaf variable `z`.
+    Zdiag(u32, u32),
+    /// The `i`-th entry of the leaf variables' rows (`zr`).
+    Zr(u32, u32),
+    /// Diagonal of leaf row `r`.
+    Rdiag(u32, u32),
+    /// Entry `(r, a)` of `K_rv`.
+    Rv(u32, u32, u32),
+    /// The defining row `i`'s entry on its state.
+    E(u32, u32),
+    /// The defining row `i`'s diagonal.
+    Ddiag(u32, u32),
+    /// Entry `(i, b)` of `C_k` (`b` indexes `V_{k-1}`).
+    C(u32, u32, u32),
+}
+
+/// One stage: its nodes by class and its dense blocks (row-major).
+#[derive(Debug, Clone, Default)]
+struct Stage {
+    /// `V_k`: the states `S_k` (`ns` of them, `v[i]` defined by `d[i]`), then the inputs.
+    v: Vec<usize>,
+    ns: usize,
+    /// Defining rows, in the order of their states.
+    d: Vec<usize>,
+    /// Leaf rows and leaf variables.
+    r: Vec<usize>,
+    z: Vec<usize>,
+    /// `(z, r)` local indices of each leaf-variable entry, grouped by `z`
+    /// (`z_start[z]..z_start[z + 1]`), and their values.
+    zr: Vec<(usize, usize)>,
+    z_start: Vec<usize>,
+    zr_val: Vec<f64>,
+    zdiag: Vec<f64>,
+    /// `|V| x |V|`: `P_k` (gathered, plus the next stage's cost-to-go).
+    p: Vec<f64>,
+    /// `|R| x |R|`: the leaf rows' block after the leaf variables, then its `L D L'`
+    /// (unit `L` below the diagonal, `D` on it).
+    rr: Vec<f64>,
+    /// `|R| x |V|`: `K_rv`, and `G = R^-1 K_rv`.
+    rv: Vec<f64>,
+    g: Vec<f64>,
+    /// `|U| x |U|`: `L D L'` of `P_uu`; `|U| x |S|`: `W = P_uu^-1 P_us`.
+    uu: Vec<f64>,
+    w: Vec<f64>,
+    /// `|S| x |S|`: `P'_k`.
+    ps: Vec<f64>,
+    /// The defining rows' entries on their states and their diagonals.
+    e: Vec<f64>,
+    ddiag: Vec<f64>,
+    /// `|S| x |V_{k-1}|`: `C_k`, then `C~_k = E^-1 C_k`.
+    c: Vec<f64>,
+    /// `|S| x |V_{k-1}|`: `P'_k C~_k`.
+    t: Vec<f64>,
+    /// Work vectors of the solve (`|S|`, `|V|`).
+    q: Vec<f64>,
+    wv: Vec<f64>,
+}
+
+/// The Riccati recursion over the stages of an OCP-shaped KKT matrix (module docs).
+#[derive(Debug)]
+pub(crate) struct RiccatiLdlt {
+    dim: usize,
+    stages: Vec<Stage>,
+    gather: Vec<Dest>,
+    fallback: Ldlt,
+    /// Whether the last factorisation was the fallback's.
+    on_fallback: bool,
+    fallbacks: usize,
+}
+
+impl RiccatiLdlt {
+    /// Factorisations handed to the sparse backend so far.
+    pub fn fallbacks(&self) -> usize {
+        self.fallbacks
+    }
+
+    /// Number of stages.
+    #[cfg(test)]
+    pub fn num_stages(&self) -> usize {
+        self.stages.len()
+    }
+
+    fn analyse_stages(p: &KktPattern<'_>, stage: &[usize]) -> Result<Self, SolverError> {
+        let dim = p.dim;
+        let fail = |what: String| Err(SolverError::SymbolicFactorization(what));
+        if stage.len() != dim {
+            return fail(format!(
+                "stage structure of {} nodes for a KKT matrix of dimension {dim}",
+                stage.len()
+            ));
+        }
+        let mut ids = stage.to_vec();
+        ids.sort_unstable();
+        ids.dedup();
+        let ns = ids.len();
+        let st: Vec<usize> = stage
+            .iter()
+            .map(|s| ids.binary_search(s).unwrap_or(0))
+            .collect();
+        let is_var = |i: usize| i < p.n_primal;
+        // symmetric adjacency (off-diagonal)
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); dim];
+        for c in 0..dim {
+            for &r in &p.row_idx[p.col_ptr[c]..p.col_ptr[c + 1]] {
+                if r != c {
+                    adj[r].push(c);
+                    adj[c].push(r);
+                }
+            }
+        }
+        let mut nodes: Vec<Vec<usize>> = vec![Vec::new(); ns];
+        for i in 0..dim {
+            nodes[st[i]].push(i);
+        }
+        // classes: 0 state, 1 input, 2 leaf variable, 3 leaf row, 4 defining row
+        const STATE: u8 = 0;
+        const INPUT: u8 = 1;
+        const LEAF_VAR: u8 = 2;
+        const LEAF_ROW: u8 = 3;
+        const DEF_ROW: u8 = 4;
+        let mut class = vec![u8::MAX; dim];
+        let mut local = vec![NONE; dim];
+        let mut stages: Vec<Stage> = vec![Stage::default(); ns];
+        for k in 0..ns {
+            let prev_adjacent = k > 0 && ids[k] - ids[k - 1] == 1;
+            let mut states = Vec::new();
+            let mut def = Vec::new();
+            for &i in &nodes[k] {
+                if is_var(i) {
+                    continue;
+                }
+                let own: Vec<usize> = adj[i].iter().copied().filter(|&j| st[j] == k).collect();
+                let earlier = adj[i].iter().any(|&j| st[j] + 1 == k);
+                let defining = own.len() == 1
+                    && is_var(own[0])
+                    && if k == 0 { adj[i].len() == 1 } else { earlier };
+                if defining {
+                    for &j in &adj[i] {
+                        if j != own[0] && !(st[j] + 1 == k && prev_adjacent && is_var(j)) {
+                            return fail(format!(
+                                "KKT row node {i} (stage {}) defines node {} and touches \
+                                 node {j} of stage {}",
+                                ids[k], own[0], stage[j]
+                            ));
+                        }
+                    }
+                    if class[own[0]] == STATE {
+                        return fail(format!(
+                            "node {} of stage {} is defined by two rows",
+                            own[0], ids[k]
+                        ));
+                    }
+                    class[own[0]] = STATE;
+                    class[i] = DEF_ROW;
+                    states.push(own[0]);
+                    def.push(i);
+                } else {
+                    if adj[i].iter().any(|&j| st[j] != k || !is_var(j)) {
+                        return fail(format!(
+                            "KKT row node {i} of stage {} touches another stage without \
+                             defining a state",
+                            ids[k]
+                        ));
+                    }
+                    class[i] = LEAF_ROW;
+                }
+            }
+            let mut inputs = Vec::new();
+            let mut leaf_vars = Vec::new();
+            for &i in &nodes[k] {
+                if !is_var(i) || class[i] == STATE {
+                    continue;
+                }
+                if adj[i].iter().all(|&j| class[j] == LEAF_ROW && st[j] == k) {
+                    class[i] = LEAF_VAR;
+                    leaf_vars.push(i);
+                } else {
+                    class[i] = INPUT;
+                    inputs.push(i);
+                }
+            }
+            let s = &mut stages[k];
+            s.ns = states.len();
+            s.v = states;
+            s.v.extend(inputs);
+            s.d = def;
+            s.z = leaf_vars;
+            s.r = nodes[k]
+                .iter()
+                .copied()
+                .filter(|&i| class[i] == LEAF_ROW)
+                .collect();
+            for (a, &i) in s.v.iter().enumerate() {
+                local[i] = a;
+            }
+            for (a, &i) in s.d.iter().enumerate() {
+                local[i] = a;
+            }
+            for (a, &i) in s.r.iter().enumerate() {
+                local[i] = a;
+            }
+            for (a, &i) in s.z.iter().enumerate() {
+                local[i] = a;
+            }
+        }
+        // V_k may touch V_k, R_k and D_{k+1} only
+        for i in 0..dim {
+            if class[i] == STATE || class[i] == INPUT {
+                for &j in &adj[i] {
+                    let ok = (st[j] == st[i]
+                        && matches!(class[j], STATE | INPUT | LEAF_ROW | DEF_ROW))
+                        || (st[j] == st[i] + 1 && class[j] == DEF_ROW);
+                    if !ok {
+                        return fail(format!(
+                            "KKT entry ({i}, {j}) does not fit the stage recursion"
+                        ));
+                    }
+                }
+            }
+        }
+        // the slots' destinations
+        let mut gather = Vec::with_capacity(p.row_idx.len());
+        let u = |x: usize| x as u32;
+        for c in 0..dim {
+            for &r in &p.row_idx[p.col_ptr[c]..p.col_ptr[c + 1]] {
+                let (ci, ri) = (class[c], class[r]);
+                let k = st[r].max(st[c]);
+                let dest = if r == c {
+                    match ci {
+                        STATE | INPUT => Dest::P(u(k), u(local[c]), u(local[c])),
+                        LEAF_VAR => Dest::Zdiag(u(k), u(local[c])),
+                        LEAF_ROW => Dest::Rdiag(u(k), u(local[c])),
+                        _ => Dest::Ddiag(u(k), u(local[c])),
+                    }
+                } else {
+                    // order the pair as (row-ish, variable-ish)
+                    let (a, b) = if matches!(ri, LEAF_ROW | DEF_ROW) {
+                        (r, c)
+                    } else {
+                        (c, r)
+                    };
+                    let (ca, cb) = (class[a], class[b]);
+                    match (ca, cb) {
+                        (STATE | INPUT, STATE | INPUT) => Dest::P(u(k), u(local[a]), u(local[b])),
+                        (LEAF_ROW, LEAF_VAR) => {
+                            let s = &mut stages[k];
+                            s.zr.push((local[b], local[a]));
+                            // the index is fixed after sorting, below
+                            Dest::Zr(u(k), u(s.zr.len() - 1))
+                        }
+                        (LEAF_ROW, STATE | INPUT) => Dest::Rv(u(k), u(local[a]), u(local[b])),
+                        (DEF_ROW, STATE | INPUT) if st[b] == st[a] => {
+                            if local[b] != local[a] {
+                                return fail(format!(
+                                    "defining row node {a} touches state node {b} of its \
+                                     own stage"
+                                ));
+                            }
+                            Dest::E(u(k), u(local[a]))
+                        }
+                        (DEF_ROW, STATE | INPUT) => Dest::C(u(k), u(local[a]), u(local[b])),
+                        _ => {
+                            return fail(format!(
+                                "KKT entry ({r}, {c}) does not fit the stage recursion"
+                            ));
+                        }
+                    }
+                };
+                gather.push(dest);
+            }
+        }
+        // group the leaf-variable entries by variable
+        for (k, s) in stages.iter_mut().enumerate() {
+            let mut order: Vec<usize> = (0..s.zr.len()).collect();
+            order.sort_by_key(|&i| s.zr[i]);
+            let mut new_index = vec![0usize; s.zr.len()];
+            for (to, &from) in order.iter().enumerate() {
+                new_index[from] = to;
+            }
+            let sorted: Vec<(usize, usize)> = order.iter().map(|&i| s.zr[i]).collect();
+            s.zr = sorted;
+            for dest in gather.iter_mut() {
+                if let Dest::Zr(kk, i) = dest
+                    && *kk as usize == k
+                {
+                    *i = new_index[*i as usize] as u32;
+                }
+            }
+            s.z_start = vec![0; s.z.len() + 1];
+            for &(z, _) in &s.zr {
+                s.z_start[z + 1] += 1;
+            }
+            for z in 0..s.z.len() {
+                s.z_start[z + 1] += s.z_start[z];
+            }
+        }
+        let nprev: Vec<usize> = (0..ns)
+            .map(|k| if k > 0 { stages[k - 1].v.len() } else { 0 })
+            .collect();
+        for (k, s) in stages.iter_mut().enumerate() {
+            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
+            let nu = nv - nsx;
+            s.zr_val = vec![0.0; s.zr.len()];
+            s.zdiag = vec![0.0; s.z.len()];
+            s.p = vec![0.0; nv * nv];
+            s.rr = vec![0.0; nr * nr];
+            s.rv = vec![0.0; nr * nv];
+            s.g = vec![0.0; nr * nv];
+            s.uu = vec![0.0; nu * nu];
+            s.w = vec![0.0; nu * nsx];
+            s.ps = vec![0.0; nsx * nsx];
+            s.e = vec![0.0; nsx];
+            s.ddiag = vec![0.0; nsx];
+            s.c = vec![0.0; nsx * nprev[k]];
+            s.t = vec![0.0; nsx * nprev[k]];
+            s.q = vec![0.0; nsx.max(nr)];
+            s.wv = vec![0.0; nv];
+        }
+        let fallback = Ldlt::analyse(p)?;
+        Ok(Self {
+            dim,
+            stages,
+            gather,
+            fallback,
+            on_fallback: false,
+            fallbacks: 0,
+        })
+    }
+
+    /// Scatters `values` into the stage blocks.
+    fn scatter(&mut self, values: &[f64]) {
+        for s in &mut self.stages {
+            s.p.fill(0.0);
+            s.rr.fill(0.0);
+            s.rv.fill(0.0);
+        }
+        for (&dest, &v) in self.gather.iter().zip(values) {
+            match dest {
+                Dest::P(k, a, b) => {
+                    let s = &mut self.stages[k as usize];
+                    let nv = s.v.len();
+                    let (a, b) = (a as usize, b as usize);
+                    s.p[a * nv + b] = v;
+                    s.p[b * nv + a] = v;
+                }
+                Dest::Zdiag(k, z) => self.stages[k as usize].zdiag[z as usize] = v,
+                Dest::Zr(k, i) => self.stages[k as usize].zr_val[i as usize] = v,
+                Dest::Rdiag(k, r) => {
+                    let s = &mut self.stages[k as usize];
+                    let nr = s.r.len();
+                    s.rr[r as usize * (nr + 1)] = v;
+                }
+                Dest::Rv(k, r, a) => {
+                    let s = &mut self.stages[k as usize];
+                    let nv = s.v.len();
+                    s.rv[r as usize * nv + a as usize] = v;
+                }
+                Dest::E(k, i) => self.stages[k as usize].e[i as usize] = v,
+                Dest::Ddiag(k, i) => self.stages[k as usize].ddiag[i as usize] = v,
+                Dest::C(k, i, b) => {
+                    let (head, tail) = self.stages.split_at_mut(k as usize);
+                    let nprev = head[k as usize - 1].v.len();
+                    tail[0].c[i as usize * nprev + b as usize] = v;
+                }
+            }
+        }
+    }
+
+    /// The recursion on the scattered blocks; `None` when it must fall back.
+    fn recursion(&mut self) -> Option<Inertia> {
+        let mut inertia = Inertia::default();
+        for k in (0..self.stages.len()).rev() {
+            let (head, tail) = self.stages.split_at_mut(k);
+            let s = &mut tail[0];
+            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
+            let nu = nv - nsx;
+            // leaf variables: R -= K_rz K_zr / d_z
+            for z in 0..s.z.len() {
+                let d = s.zdiag[z];
+                if !inertia.count_single(d) || !d.is_finite() {
+                    return None;
+                }
+                let (a, b) = (s.z_start[z], s.z_start[z + 1]);
+                for i in a..b {
+                    let (ri, vi) = (s.zr[i].1, s.zr_val[i]);
+                    for j in a..b {
+                        let (rj, vj) = (s.zr[j].1, s.zr_val[j]);
+                        s.rr[ri * nr + rj] -= vi * vj / d;
+                    }
+                }
+            }
+            // leaf rows: L D L' of R, G = R^-1 K_rv, P -= K_rv' G
+            if nr > 0 {
+                if !ldl_in_place(&mut s.rr, nr, &mut inertia) {
+                    return None;
+                }
+                s.g.copy_from_slice(&s.rv);
+                ldl_solve_columns(&s.rr, nr, &mut s.g, nv);
+                // P -= K_rv' G, row by row
+                for (rv_r, g_r) in s.rv.chunks_exact(nv).zip(s.g.chunks_exact(nv)) {
+                    for (&f, p_a) in rv_r.iter().zip(s.p.chunks_exact_mut(nv)) {
+                        if f != 0.0 {
+                            axpy(p_a, -f, g_r);
+                        }
+                    }
+                }
+            }
+            // inputs: P_uu = L D L', W = P_uu^-1 P_us, P' = P_ss - P_su W
+            if nu > 0 {
+                for i in 0..nu {
+                    for j in 0..nu {
+                        s.uu[i * nu + j] = s.p[(nsx + i) * nv + nsx + j];
+                    }
+                    for j in 0..nsx {
+                        s.w[i * nsx + j] = s.p[(nsx + i) * nv + j];
+                    }
+                }
+                if !ldl_in_place(&mut s.uu, nu, &mut inertia) {
+                    return None;
+                }
+                ldl_solve_columns(&s.uu, nu, &mut s.w, nsx);
+            }
+            for (p_i, ps_i) in s.p.chunks_exact(nv).zip(s.ps.chunks_exact_mut(nsx.max(1))) {
+                ps_i.copy_from_slice(&p_i[..nsx]);
+                for (&f, w_l) in p_i[nsx..].iter().zip(s.w.chunks_exact(nsx.max(1))) {
+                    if f != 0.0 {
+                        axpy(ps_i, -f, w_l);
+                    }
+                }
+            }
+            // states and their defining rows: inertia (|S|, |S|), C~' P' C~ to P_{k-1}
+            for i in 0..nsx {
+                if s.ddiag[i] != 0.0 || s.e[i] == 0.0 {
+                    return None;
+                }
+            }
+            inertia.positive += nsx;
+            inertia.negative += nsx;
+            if k > 0 {
+                let prev = &mut head[k - 1];
+                let np = prev.v.len();
+                if np > 0 && nsx > 0 {
+                    for (c_i, &e) in s.c.chunks_exact_mut(np).zip(&s.e) {
+                        let inv = 1.0 / e;
+                        for v in c_i.iter_mut() {
+                            *v *= inv;
+                        }
+                    }
+                    // T = P' C~, then P_{k-1} += C~' T, row by row
+                    for (ps_i, t_i) in s.ps.chunks_exact(nsx).zip(s.t.chunks_exact_mut(np)) {
+                        t_i.fill(0.0);
+                        for (&f, c_j) in ps_i.iter().zip(s.c.chunks_exact(np)) {
+                            if f != 0.0 {
+                                axpy(t_i, f, c_j);
+                            }
+                        }
+                    }
+                    for (c_i, t_i) in s.c.chunks_exact(np).zip(s.t.chunks_exact(np)) {
+                        for (&f, p_a) in c_i.iter().zip(prev.p.chunks_exact_mut(np)) {
+                            if f != 0.0 {
+                                axpy(p_a, f, t_i);
+                            }
+                        }
+                    }
+                }
+            }
+            if s.ps.iter().any(|v| !v.is_finite()) {
+                return None;
+            }
+        }
+        Some(inertia)
+    }
+}
+
+/// `y += a x`.
+#[inline(always)]
+fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    for (yi, &xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
+/// `L D L'` of the symmetric `n x n` row-major `a` in place (unit `L` below the
+/// diagonal, `D` on it), without pivoting; counts the pivots' signs. False on a zero or
+/// non-finite pivot.
+fn ldl_in_place(a: &mut [f64], n: usize, inertia: &mut Inertia) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for l in 0..j {
+            d -= a[j * n + l] * a[j * n + l] * a[l * n + l];
+        }
+        if !d.is_finite() || !inertia.count_single(d) {
+            return false;
+        }
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut v = a[i * n + j];
+            for l in 0..j {
+                v -= a[i * n + l] * a[j * n + l] * a[l * n + l];
+            }
+            a[i * n + j] = v / d;
+        }
+    }
+    true
+}
+
+/// `b <- A^-1 b` for the `n x m` row-major `b`, with `A = L D L'` from [`ldl_in_place`].
+fn ldl_solve_columns(f: &[f64], n: usize, b: &mut [f64], m: usize) {
+    if m == 0 {
+        return;
+    }
+    for i in 1..n {
+        let (head, tail) = b.split_at_mut(i * m);
+        let b_i = &mut tail[..m];
+        for (l, b_l) in head.chunks_exact(m).enumerate() {
+            let lil = f[i * n + l];
+            if lil != 0.0 {
+                axpy(b_i, -lil, b_l);
+            }
+        }
+    }
+    for (i, b_i) in b.chunks_exact_mut(m).enumerate() {
+        let d = f[i * n + i];
+        for v in b_i.iter_mut() {
+            *v /= d;
+        }
+    }
+    for i in (0..n.saturating_sub(1)).rev() {
+        let (head, tail) = b.split_at_mut((i + 1) * m);
+        let b_i = &mut head[i * m..];
+        for (l, b_l) in tail.chunks_exact(m).enumerate() {
+            let lli = f[(i + 1 + l) * n + i];
+            if lli != 0.0 {
+                axpy(b_i, -lli, b_l);
+            }
+        }
+    }
+}
+
+impl LinearSolver for RiccatiLdlt {
+    fn analyse(p: &KktPattern<'_>) -> Result<Self, SolverError> {
+        match p.stage {
+            Some(stage) => Self::analyse_stages(p, stage),
+            None => Err(SolverError::SymbolicFactorization(
+                "the Riccati backend needs the stage of every node".into(),
+            )),
+        }
+    }
+
+    fn factor(&mut self, values: &[f64]) -> FactorOutcome {
+        self.scatter(values);
+        if let Some(inertia) = self.recursion() {
+            self.on_fallback = false;
+            return FactorOutcome::Ok(inertia);
+        }
+        self.on_fallback = true;
+        self.fallbacks += 1;
+        self.fallback.factor(values)
+    }
+
+    fn solve_in_place(&mut self, rhs: &mut [f64]) {
+        if self.on_fallback {
+            self.fallback.solve_in_place(rhs);
+            return;
+        }
+        debug_assert_eq!(rhs.len(), self.dim);
+        let nst = self.stages.len();
+        // forward: stages from the last to the first
+        for k in (0..nst).rev() {
+            let (head, tail) = self.stages.split_at_mut(k);
+            let s = &mut tail[0];
+            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
+            let nu = nv - nsx;
+            for z in 0..s.z.len() {
+                let bz = rhs[s.z[z]] / s.zdiag[z];
+                for i in s.z_start[z]..s.z_start[z + 1] {
+                    rhs[s.r[s.zr[i].1]] -= s.zr_val[i] * bz;
+                }
+            }
+            if nr > 0 {
+                let q = &mut s.q[..nr];
+                for (qr, &r) in q.iter_mut().zip(&s.r) {
+                    *qr = rhs[r];
+                }
+                ldl_solve_columns(&s.rr, nr, q, 1);
+                for (a, &va) in s.v.iter().enumerate() {
+                    let mut acc = 0.0;
+                    for r in 0..nr {
+                        acc += s.rv[r * nv + a] * q[r];
+                    }
+                    rhs[va] -= acc;
+                }
+                for (qr, &r) in q.iter().zip(&s.r) {
+                    rhs[r] = *qr;
+                }
+            }
+            if nu > 0 {
+                let tu = &mut s.wv[..nu];
+                for (t, &va) in tu.iter_mut().zip(&s.v[nsx..]) {
+                    *t = rhs[va];
+                }
+                ldl_solve_columns(&s.uu, nu, tu, 1);
+                for i in 0..nsx {
+                    let mut acc = 0.0;
+                    for l in 0..nu {
+                        acc += s.p[i * nv + nsx + l] * tu[l];
+                    }
+                    rhs[s.v[i]] -= acc;
+                }
+                for (t, &va) in tu.iter().zip(&s.v[nsx..]) {
+                    rhs[va] = *t;
+                }
+            }
+            // t_S = E^-1 b_D, q = b_S - P' t_S, t_D = q / E, b_prev -= C~' q
+            let q = &mut s.q[..nsx];
+            for i in 0..nsx {
+                let ts = rhs[s.d[i]] / s.e[i];
+                s.wv[i] = ts;
+            }
+            for i in 0..nsx {
+                let mut acc = rhs[s.v[i]];
+                for j in 0..nsx {
+                    acc -= s.ps[i * nsx + j] * s.wv[j];
+                }
+                q[i] = acc;
+            }
+            for i in 0..nsx {
+                rhs[s.v[i]] = s.wv[i];
+                rhs[s.d[i]] = q[i] / s.e[i];
+            }
+            if k > 0 {
+                let prev = &head[k - 1];
+                let np = prev.v.len();
+                for (b, &vb) in prev.v.iter().enumerate() {
+                    let mut acc = 0.0;
+                    for i in 0..nsx {
+                        acc += s.c[i * np + b] * q[i];
+                    }
+                    rhs[vb] -= acc;
+                }
+            }
+        }
+        // backward: stages from the first to the last
+        for k in 0..nst {
+            let (head, tail) = self.stages.split_at_mut(k);
+            let s = &mut tail[0];
+            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
+            let nu = nv - nsx;
+            if k > 0 {
+                let prev = &head[k - 1];
+                let np = prev.v.len();
+                // w = C~ x_prev; x_S = t_S - w; x_D = t_D + E^-1 P' w
+                for i in 0..nsx {
+                    let mut acc = 0.0;
+                    for (b, &vb) in prev.v.iter().enumerate() {
+                        acc += s.c[i * np + b] * rhs[vb];
+                    }
+                    s.q[i] = acc;
+                }
+                for i in 0..nsx {
+                    let mut acc = 0.0;
+                    for j in 0..nsx {
+                        acc += s.ps[i * nsx + j] * s.q[j];
+                    }
+                    rhs[s.v[i]] -= s.q[i];
+                    rhs[s.d[i]] += acc / s.e[i];
+                }
+            }
+            // x_U = t_U - W x_S
+            for l in 0..nu {
+                let mut acc = 0.0;
+                for j in 0..nsx {
+                    acc += s.w[l * nsx + j] * rhs[s.v[j]];
+                }
+                rhs[s.v[nsx + l]] -= acc;
+            }
+            // x_R = t_R - G x_V
+            for r in 0..nr {
+                let mut acc = 0.0;
+                for (a, &va) in s.v.iter().enumerate() {
+                    acc += s.g[r * nv + a] * rhs[va];
+                }
+                rhs[s.r[r]] -= acc;
+            }
+            // x_z = (b_z - K_zr x_r) / d_z
+            for z in 0..s.z.len() {
+                let mut acc = rhs[s.z[z]];
+                for i in s.z_start[z]..s.z_start[z + 1] {
+                    acc -= s.zr_val[i] * rhs[s.r[s.zr[i].1]];
+                }
+                rhs[s.z[z]] = acc / s.zdiag[z];
+            }
+        }
+    }
+
+    fn factor_nnz(&self) -> usize {
+        self.stages
+            .iter()
+            .map(|s| {
+                let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
+                s.zr.len()
+                    + s.z.len()
+                    + nr * (nr + 1) / 2
+                    + nr * nv
+                    + nv * nv
+                    + nsx * nsx
+                    + s.c.len()
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nlp::kkt::KktMatrix;
+    use crate::nlp::kkt::tests::{dense_of, rng};
+    use crate::nlp::linear_solver::Staged;
+
+    /// The shape of a random OCP-like Newton matrix.
+    #[derive(Debug, Clone, Copy)]
+    struct Shape {
+        stages: usize,
+        nx: usize,
+        nu: usize,
+        /// Leaf rows per stage, each with a leaf variable of its own when `leaf_vars`.
+        nr: usize,
+        leaf_vars: bool,
+    }
+
+    /// The pattern of an OCP's Newton matrix: per stage `nx` states, `nu` inputs (none
+    /// at the last stage), `nr` leaf rows on all of the stage's states and inputs (and
+    /// on a leaf variable each), and the `nx` rows defining the states (from the
+    /// previous stage's states and inputs; an initial row at stage 0). Returns the
+    /// dimension, `n_primal`, the Hessian and Jacobian entries, the stage of every
+    /// node, the defining rows with their states, and which rows are inequalities.
+    #[allow(clippy::type_complexity)]
+    fn pattern(
+        sh: Shape,
+    ) -> (
+        usize,
+        usize,
+        Vec<(usize, usize)>,
+        Vec<(usize, usize)>,
+        Vec<usize>,
+        Vec<(usize, usize)>,
+        Vec<bool>,
+    ) {
+        let mut stage = Vec::new();
+        let (mut x_of, mut u_of, mut z_of) = (Vec::new(), Vec::new(), Vec::new());
+        for t in 0..sh.stages {
+            let nu = if t + 1 < sh.stages { sh.nu } else { 0 };
+            let nz = if sh.leaf_vars { sh.nr } else { 0 };
+            x_of.push((stage.len()..stage.len() + sh.nx).collect::<Vec<_>>());
+            stage.extend(std::iter::repeat_n(t, sh.nx));
+            u_of.push((stage.len()..stage.len() + nu).collect::<Vec<_>>());
+            stage.extend(std::iter::repeat_n(t, nu));
+            z_of.push((stage.len()..stage.len() + nz).collect::<Vec<_>>());
+            stage.extend(std::iter::repeat_n(t, nz));
+        }
+        let nf = stage.len();
+        let mut hess = Vec::new();
+        for t in 0..sh.stages {
+            let v: Vec<usize> = x_of[t].iter().chain(&u_of[t]).copied().collect();
+            for (a, &i) in v.iter().enumerate() {
+                for &j in &v[..=a] {
+                    hess.push((i, j));
+                }
+            }
+            for &z in &z_of[t] {
+                hess.push((z, z));
+            }
+        }
+        let (mut jac, mut defining, mut ineq) = (Vec::new(), Vec::new(), Vec::new());
+        let mut row = nf;
+        for t in 0..sh.stages {
+            for &x in &x_of[t] {
+                jac.push((row, x));
+                if t > 0 {
+                    for &j in x_of[t - 1].iter().chain(&u_of[t - 1]) {
+                        jac.push((row, j));
+                    }
+                }
+                defining.push((row, x));
+                ineq.push(false);
+                stage.push(t);
+                row += 1;
+            }
+            for i in 0..sh.nr {
+                for &j in x_of[t].iter().chain(&u_of[t]) {
+                    jac.push((row, j));
+                }
+                if sh.leaf_vars {
+                    jac.push((row, z_of[t][i]));
+                }
+                ineq.push(true);
+                stage.push(t);
+                row += 1;
+            }
+        }
+        (row, nf, hess, jac, stage, defining, ineq)
+    }
+
+    /// Random values: Hessians of either sign (some diagonals zero), leaf variables'
+    /// diagonals positive, inequality rows `-D < 0`, defining rows 0 on the diagonal and
+    /// a random non-zero entry on their state.
+    fn fill(
+        kkt: &mut KktMatrix<impl LinearSolver>,
+        nf: usize,
+        ineq: &[bool],
+        defining: &[(usize, usize)],
+        st: &mut u64,
+    ) {
+        for v in kkt.values.iter_mut() {
+            *v = rng(st);
+        }
+        for i in 0..nf {
+            let r = rng(st);
+            kkt.values[kkt.diag_slot[i]] = if r > 0.7 { 0.0 } else { 3.0 * r };
+        }
+        for (k, &is_ineq) in ineq.iter().enumerate() {
+            kkt.values[kkt.diag_slot[nf + k]] = if is_ineq { -0.1 * (1.5 + rng(st)) } else { 0.0 };
+        }
+        let _ = defining;
+    }
+
+    fn dense_inertia(kkt: &KktMatrix<impl LinearSolver>) -> Inertia {
+        let dim = kkt.dim;
+        let dense = dense_of(kkt);
+        let m = faer::Mat::<f64>::from_fn(dim, dim, |i, j| dense[i * dim + j]);
+        let ev = m.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+        Inertia {
+            positive: ev.iter().filter(|v| **v > 0.0).count(),
+            negative: ev.iter().filter(|v| **v < 0.0).count(),
+        }
+    }
+
+    /// Random OCP-shaped matrices (1 to 4 stages, up to 3 states, inputs and leaf rows,
+    /// with and without leaf variables): the recursion's inertia is the dense
+    /// eigenvalues', and wherever the sparse backend solves to a backward error of
+    /// 1e-12, the Riccati backend does too, with the same solution to rounding.
+    #[test]
+    fn riccati_and_sparse_backends_agree_on_inertia_and_solutions() {
+        let mut st = 23u64;
+        let (mut compared, mut recursions) = (0, 0);
+        for stages in 1..5 {
+            for nx in 1..4 {
+                for nu in 0..3 {
+                    for nr in 0..3 {
+                        for (rep, leaf_vars) in [(0, true), (1, false), (2, true)] {
+                            let sh = Shape {
+                                stages,
+                                nx,
+                                nu,
+                                nr,
+                                leaf_vars,
+                            };
+                            let trial = format!("{sh:?} rep {rep}");
+                            let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
+                            let mut sparse: KktMatrix<Ldlt> =
+                                KktMatrix::new(dim, nf, &hess, &jac, &[], None).unwrap();
+                            let ric = KktMatrix::<RiccatiLdlt>::new(
+                                dim,
+                                nf,
+                                &hess,
+                                &jac,
+                                &[],
+                                Some((&stage, Staged::Riccati)),
+                            );
+                            // a leaf row on x_0 alone cannot be told from its initial row
+                            let ambiguous =
+                                nx == 1 && !leaf_vars && nr > 0 && (nu == 0 || stages == 1);
+                            let mut ric = match ric {
+                                Ok(r) => r,
+                                Err(e) if ambiguous => {
+                                    assert!(e.to_string().contains("defined by two rows"), "{e}");
+                                    continue;
+                                }
+                                Err(e) => panic!("{trial}: {e}"),
+                            };
+                            assert_eq!(ric.backend().num_stages(), stages);
+                            fill(&mut sparse, nf, &ineq, &defining, &mut st);
+                            for i in 0..nf {
+                                // away from singular: the sparse backend does not pair
+                                sparse.values[sparse.diag_slot[i]] += 4.0;
+                            }
+                            ric.values.copy_from_slice(&sparse.values);
+                            let before = ric.backend().fallbacks();
+                            let fr = ric.factor();
+                            if ric.backend().fallbacks() == before {
+                                recursions += 1;
+                            }
+                            let FactorOutcome::Ok(ir) = fr else {
+                                panic!("{trial}: {fr:?}");
+                            };
+                            assert_eq!(ir, dense_inertia(&ric), "{trial}: inertia");
+                            let FactorOutcome::Ok(is) = sparse.factor() else {
+                                continue;
+                            };
+                            assert_eq!(ir, is, "{trial}: inertia against sparse");
+                            let rhs: Vec<f64> = (0..dim).map(|_| rng(&mut st)).collect();
+                            let (mut xa, mut xb) = (vec![0.0; dim], vec![0.0; dim]);
+                            if sparse.solve_refined(&rhs, &mut xa, 10, 1e-15) > 1e-12 {
+                                continue;
+                            }
+                            let rb = ric.solve_refined(&rhs, &mut xb, 10, 1e-15);
+                            assert!(rb < 1e-12, "{trial}: backward error {rb}");
+                            let scale = xa.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                            if scale > 1e6 {
+                                // too ill-conditioned for two backward-stable solutions
+                                // to agree to 1e-8
+                                continue;
+                            }
+                            for i in 0..dim {
+                                assert!(
+                                    (xa[i] - xb[i]).abs() <= 1e-8 * scale,
+                                    "{trial} row {i}: {} vs {}",
+                                    xa[i],
+                                    xb[i]
+                                );
+                            }
+                            compared += 1;
+                        }
+                    }
+                }
+            }
+        }
+        eprintln!("{compared} compared, {recursions} by the recursion");
+        assert!(compared > 300, "{compared} compared");
+        assert!(recursions > 300, "{recursions} by the recursion");
+    }
+
+    /// Without a refinement step, the recursion's own solve (no fallback) meets the
+    /// dense matrix to rounding: the recursion is an exact factorisation, not a
+    /// preconditioner that refinement rescues.
+    #[test]
+    fn one_solve_of_the_recursion_is_exact() {
+        let mut st = 5u64;
+        let sh = Shape {
+            stages: 4,
+            nx: 3,
+            nu: 2,
+            nr: 2,
+            leaf_vars: true,
+        };
+        let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
+        let mut ric: KktMatrix<RiccatiLdlt> =
+            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
+        for trial in 0..20 {
+            fill(&mut ric, nf, &ineq, &defining, &mut st);
+            for i in 0..nf {
+                ric.values[ric.diag_slot[i]] += 4.0;
+            }
+            assert!(matches!(ric.factor(), FactorOutcome::Ok(_)), "{trial}");
+            assert_eq!(ric.backend().fallbacks(), 0, "{trial}");
+            let dense = dense_of(&ric);
+            let b: Vec<f64> = (0..dim).map(|_| rng(&mut st)).collect();
+            let mut x = b.clone();
+            ric.backend_mut().solve_in_place(&mut x);
+            let scale = x.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for i in 0..dim {
+                let r: f64 = (0..dim).map(|j| dense[i * dim + j] * x[j]).sum::<f64>() - b[i];
+                assert!(r.abs() < 1e-11 * scale * 10.0, "trial {trial} row {i}: {r}");
+            }
+        }
+    }
+
+    /// A regularised equality row (`-delta_c` on a defining row's diagonal) and a zero
+    /// input pivot are handed to the sparse fallback, which gives the dense inertia and
+    /// solves; the next regular factorisation is the recursion's again.
+    #[test]
+    fn regularised_rows_and_zero_pivots_fall_back_to_the_sparse_backend() {
+        let mut st = 9u64;
+        let sh = Shape {
+            stages: 3,
+            nx: 2,
+            nu: 1,
+            nr: 1,
+            leaf_vars: true,
+        };
+        let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
+        let mut ric: KktMatrix<RiccatiLdlt> =
+            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
+        fill(&mut ric, nf, &ineq, &defining, &mut st);
+        for i in 0..nf {
+            ric.values[ric.diag_slot[i]] += 4.0;
+        }
+        let base = ric.values.clone();
+        let check = |ric: &mut KktMatrix<RiccatiLdlt>, what: &str| {
+            let FactorOutcome::Ok(inertia) = ric.factor() else {
+                panic!("{what}: not factorised");
+            };
+            assert_eq!(inertia, dense_inertia(ric), "{what}");
+            let b: Vec<f64> = (0..ric.dim).map(|i| (i as f64).sin()).collect();
+            let mut x = vec![0.0; ric.dim];
+            let rel = ric.solve_refined(&b, &mut x, 5, 1e-15);
+            assert!(rel < 1e-12, "{what}: backward error {rel}");
+        };
+        check(&mut ric, "regular");
+        assert_eq!(ric.backend().fallbacks(), 0);
+        // -delta_c on every defining row
+        for &(r, _) in &defining {
+            ric.values[ric.diag_slot[r]] = -1e-8;
+        }
+        check(&mut ric, "delta_c");
+        assert_eq!(ric.backend().fallbacks(), 1);
+        ric.values.copy_from_slice(&base);
+        check(&mut ric, "regular again");
+        assert_eq!(ric.backend().fallbacks(), 1);
+        // an input with no entry at all: a zero pivot of the recursion, and the matrix
+        // singular, which the fallback reports
+        let u = (0..nf).find(|&j| stage[j] == 0 && j >= sh.nx).unwrap();
+        for c in 0..ric.dim {
+            for p in ric.col_ptr[c]..ric.col_ptr[c + 1] {
+                if ric.row_idx[p] == u || c == u {
+                    ric.values[p] = 0.0;
+                }
+            }
+        }
+        assert_eq!(ric.factor(), FactorOutcome::Singular);
+        assert_eq!(ric.backend().fallbacks(), 2);
+    }
+
+    /// Structures the recursion does not take are refused by the analysis, naming the
+    /// entry: a leaf row across stages, a state defined twice, Hessian entries between
+    /// stages.
+    #[test]
+    fn structures_outside_the_recursion_are_refused() {
+        let sh = Shape {
+            stages: 3,
+            nx: 2,
+            nu: 1,
+            nr: 1,
+            leaf_vars: false,
+        };
+        let (dim, nf, hess, jac, stage, _, _) = pattern(sh);
+        let refused = |hess: &[(usize, usize)], jac: &[(usize, usize)], stage: &[usize]| {
+            KktMatrix::<RiccatiLdlt>::new(dim, nf, hess, jac, &[], Some((stage, Staged::Riccati)))
+                .map(|_| ())
+                .unwrap_err()
+                .to_string()
+        };
+        // a Hessian entry between a state of stage 1 and one of stage 2
+        let mut h = hess.clone();
+        let (x1, x2) = (
+            (0..nf).find(|&j| stage[j] == 1).unwrap(),
+            (0..nf).find(|&j| stage[j] == 2).unwrap(),
+        );
+        h.push((x2, x1));
+        let e = refused(&h, &jac, &stage);
+        assert!(e.contains("does not fit"), "{e}");
+        // a leaf row of stage 2 on a state of stage 1
+        let leaf = (nf..dim).rev().find(|&r| stage[r] == 2).unwrap();
+        let mut j = jac.clone();
+        j.push((leaf, x1));
+        let e = refused(&hess, &j, &stage);
+        assert!(e.contains("touches another stage"), "{e}");
+        // no stages at all
+        let e = KktMatrix::<RiccatiLdlt>::new(dim, nf, &hess, &jac, &[], None)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("stage"), "{e}");
+    }
+}
