@@ -46,6 +46,8 @@
 //! (about 2.6e3 for the robot's robust OCP: `|S| = 9`, `|U| = 2`, `|R| = 3`), linear in
 //! the horizon. All buffers are allocated by the analysis.
 
+use pulp::Simd;
+
 use super::kkt::NONE;
 use super::ldlt::Ldlt;
 use super::linear_solver::{FactorOutcome, Inertia, KktPattern, LinearSolver};
@@ -78,6 +80,9 @@ struct Stage {
     /// `V_k`: the states `S_k` (`ns` of them, `v[i]` defined by `d[i]`), then the inputs.
     v: Vec<usize>,
     ns: usize,
+    /// Row stride of the blocks with a row per node of `V_k` or of `V_k`'s columns:
+    /// `|V_k|` rounded up to a whole number of [`LANES`] (the padding stays zero).
+    ld: usize,
     /// Defining rows, in the order of their states.
     d: Vec<usize>,
     /// Leaf rows and leaf variables.
@@ -109,9 +114,11 @@ struct Stage {
     c: Vec<f64>,
     /// `|S| x |V_{k-1}|`: `P'_k C~_k`.
     t: Vec<f64>,
-    /// Work vectors of the solve (`|S|`, `|V|`).
+    /// Work vectors of the solve (`|S|` or `|R|`, `|U|`), and the stage's `V` part of
+    /// the solve's vector (padded to `ld`).
     q: Vec<f64>,
     wv: Vec<f64>,
+    xv: Vec<f64>,
 }
 
 /// The Riccati recursion over the stages of an OCP-shaped KKT matrix (module docs).
@@ -352,18 +359,22 @@ impl RiccatiLdlt {
                 s.z_start[z + 1] += s.z_start[z];
             }
         }
+        for s in stages.iter_mut() {
+            s.ld = s.v.len().div_ceil(LANES) * LANES;
+        }
         let nprev: Vec<usize> = (0..ns)
-            .map(|k| if k > 0 { stages[k - 1].v.len() } else { 0 })
+            .map(|k| if k > 0 { stages[k - 1].ld } else { 0 })
             .collect();
         for (k, s) in stages.iter_mut().enumerate() {
             let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
             let nu = nv - nsx;
             s.zr_val = vec![0.0; s.zr.len()];
             s.zdiag = vec![0.0; s.z.len()];
-            s.p = vec![0.0; nv * nv];
+            let ld = s.ld;
+            s.p = vec![0.0; nv * ld];
             s.rr = vec![0.0; nr * nr];
-            s.rv = vec![0.0; nr * nv];
-            s.g = vec![0.0; nr * nv];
+            s.rv = vec![0.0; nr * ld];
+            s.g = vec![0.0; nr * ld];
             s.uu = vec![0.0; nu * nu];
             s.w = vec![0.0; nu * nsx];
             s.ps = vec![0.0; nsx * nsx];
@@ -373,6 +384,7 @@ impl RiccatiLdlt {
             s.t = vec![0.0; nsx * nprev[k]];
             s.q = vec![0.0; nsx.max(nr)];
             s.wv = vec![0.0; nv];
+            s.xv = vec![0.0; ld];
         }
         let fallback = Ldlt::analyse(p)?;
         Ok(Self {
@@ -396,10 +408,10 @@ impl RiccatiLdlt {
             match dest {
                 Dest::P(k, a, b) => {
                     let s = &mut self.stages[k as usize];
-                    let nv = s.v.len();
+                    let ld = s.ld;
                     let (a, b) = (a as usize, b as usize);
-                    s.p[a * nv + b] = v;
-                    s.p[b * nv + a] = v;
+                    s.p[a * ld + b] = v;
+                    s.p[b * ld + a] = v;
                 }
                 Dest::Zdiag(k, z) => self.stages[k as usize].zdiag[z as usize] = v,
                 Dest::Zr(k, i) => self.stages[k as usize].zr_val[i as usize] = v,
@@ -410,14 +422,13 @@ impl RiccatiLdlt {
                 }
                 Dest::Rv(k, r, a) => {
                     let s = &mut self.stages[k as usize];
-                    let nv = s.v.len();
-                    s.rv[r as usize * nv + a as usize] = v;
+                    s.rv[r as usize * s.ld + a as usize] = v;
                 }
                 Dest::E(k, i) => self.stages[k as usize].e[i as usize] = v,
                 Dest::Ddiag(k, i) => self.stages[k as usize].ddiag[i as usize] = v,
                 Dest::C(k, i, b) => {
                     let (head, tail) = self.stages.split_at_mut(k as usize);
-                    let nprev = head[k as usize - 1].v.len();
+                    let nprev = head[k as usize - 1].ld;
                     tail[0].c[i as usize * nprev + b as usize] = v;
                 }
             }
@@ -425,12 +436,13 @@ impl RiccatiLdlt {
     }
 
     /// The recursion on the scattered blocks; `None` when it must fall back.
-    fn recursion(&mut self) -> Option<Inertia> {
+    #[inline(always)]
+    fn recursion<S: Simd>(&mut self, simd: S) -> Option<Inertia> {
         let mut inertia = Inertia::default();
         for k in (0..self.stages.len()).rev() {
             let (head, tail) = self.stages.split_at_mut(k);
             let s = &mut tail[0];
-            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
+            let (nv, nsx, nr, ld) = (s.v.len(), s.ns, s.r.len(), s.ld);
             let nu = nv - nsx;
             // leaf variables: R -= K_rz K_zr / d_z
             for z in 0..s.z.len() {
@@ -453,12 +465,11 @@ impl RiccatiLdlt {
                     return None;
                 }
                 s.g.copy_from_slice(&s.rv);
-                ldl_solve_columns(&s.rr, nr, &mut s.g, nv);
-                // P -= K_rv' G, row by row
-                for (rv_r, g_r) in s.rv.chunks_exact(nv).zip(s.g.chunks_exact(nv)) {
-                    for (&f, p_a) in rv_r.iter().zip(s.p.chunks_exact_mut(nv)) {
+                ldl_solve_rows(simd, &s.rr, nr, &mut s.g, ld);
+                for (rv_r, g_r) in s.rv.chunks_exact(ld).zip(s.g.chunks_exact(ld)) {
+                    for (&f, p_a) in rv_r[..nv].iter().zip(s.p.chunks_exact_mut(ld)) {
                         if f != 0.0 {
-                            axpy(p_a, -f, g_r);
+                            axpy(simd, p_a, -f, g_r);
                         }
                     }
                 }
@@ -467,24 +478,30 @@ impl RiccatiLdlt {
             if nu > 0 {
                 for i in 0..nu {
                     for j in 0..nu {
-                        s.uu[i * nu + j] = s.p[(nsx + i) * nv + nsx + j];
+                        s.uu[i * nu + j] = s.p[(nsx + i) * ld + nsx + j];
                     }
                     for j in 0..nsx {
-                        s.w[i * nsx + j] = s.p[(nsx + i) * nv + j];
+                        s.w[i * nsx + j] = s.p[(nsx + i) * ld + j];
                     }
                 }
                 if !ldl_in_place(&mut s.uu, nu, &mut inertia) {
                     return None;
                 }
-                ldl_solve_columns(&s.uu, nu, &mut s.w, nsx);
+                ldl_solve_rows(pulp::Scalar::new(), &s.uu, nu, &mut s.w, nsx);
             }
-            for (p_i, ps_i) in s.p.chunks_exact(nv).zip(s.ps.chunks_exact_mut(nsx.max(1))) {
+            if nsx == 0 {
+                continue;
+            }
+            for (p_i, ps_i) in s.p.chunks_exact(ld).zip(s.ps.chunks_exact_mut(nsx)) {
                 ps_i.copy_from_slice(&p_i[..nsx]);
-                for (&f, w_l) in p_i[nsx..].iter().zip(s.w.chunks_exact(nsx.max(1))) {
+                for (&f, w_l) in p_i[nsx..nv].iter().zip(s.w.chunks_exact(nsx)) {
                     if f != 0.0 {
-                        axpy(ps_i, -f, w_l);
+                        axpy(pulp::Scalar::new(), ps_i, -f, w_l);
                     }
                 }
+            }
+            if s.ps.iter().any(|v| !v.is_finite()) {
+                return None;
             }
             // states and their defining rows: inertia (|S|, |S|), C~' P' C~ to P_{k-1}
             for i in 0..nsx {
@@ -496,44 +513,234 @@ impl RiccatiLdlt {
             inertia.negative += nsx;
             if k > 0 {
                 let prev = &mut head[k - 1];
-                let np = prev.v.len();
-                if np > 0 && nsx > 0 {
-                    for (c_i, &e) in s.c.chunks_exact_mut(np).zip(&s.e) {
-                        let inv = 1.0 / e;
-                        for v in c_i.iter_mut() {
-                            *v *= inv;
-                        }
+                let (np, ldp) = (prev.v.len(), prev.ld);
+                if np == 0 {
+                    continue;
+                }
+                for (c_i, &e) in s.c.chunks_exact_mut(ldp).zip(&s.e) {
+                    let inv = 1.0 / e;
+                    for v in c_i.iter_mut() {
+                        *v *= inv;
                     }
-                    // T = P' C~, then P_{k-1} += C~' T, row by row
-                    for (ps_i, t_i) in s.ps.chunks_exact(nsx).zip(s.t.chunks_exact_mut(np)) {
-                        t_i.fill(0.0);
-                        for (&f, c_j) in ps_i.iter().zip(s.c.chunks_exact(np)) {
-                            if f != 0.0 {
-                                axpy(t_i, f, c_j);
-                            }
-                        }
-                    }
-                    for (c_i, t_i) in s.c.chunks_exact(np).zip(s.t.chunks_exact(np)) {
-                        for (&f, p_a) in c_i.iter().zip(prev.p.chunks_exact_mut(np)) {
-                            if f != 0.0 {
-                                axpy(p_a, f, t_i);
-                            }
+                }
+                // T = P' C~, then P_{k-1} += C~' T, row by row
+                for (ps_i, t_i) in s.ps.chunks_exact(nsx).zip(s.t.chunks_exact_mut(ldp)) {
+                    t_i.fill(0.0);
+                    for (&f, c_j) in ps_i.iter().zip(s.c.chunks_exact(ldp)) {
+                        if f != 0.0 {
+                            axpy(simd, t_i, f, c_j);
                         }
                     }
                 }
-            }
-            if s.ps.iter().any(|v| !v.is_finite()) {
-                return None;
+                for (c_i, t_i) in s.c.chunks_exact(ldp).zip(s.t.chunks_exact(ldp)) {
+                    for (&f, p_a) in c_i[..np].iter().zip(prev.p.chunks_exact_mut(ldp)) {
+                        if f != 0.0 {
+                            axpy(simd, p_a, f, t_i);
+                        }
+                    }
+                }
             }
         }
         Some(inertia)
     }
 }
 
-/// `y += a x`.
+impl RiccatiLdlt {
+    /// `rhs <- K^-1 rhs` with the recursion's factor: the forward sweep from the last
+    /// stage to the first (each block's `B^-1 b_B`, its coupling's update), then the
+    /// backward sweep from the first to the last (`x_B = B^-1 (b_B - F x_rest)`), on
+    /// each stage's contiguous `V` part of the vector.
+    #[inline(always)]
+    fn solve_kernel<S: Simd>(&mut self, simd: S, rhs: &mut [f64]) {
+        debug_assert_eq!(rhs.len(), self.dim);
+        let nst = self.stages.len();
+        for s in &mut self.stages {
+            for (x, &va) in s.xv.iter_mut().zip(&s.v) {
+                *x = rhs[va];
+            }
+        }
+        for k in (0..nst).rev() {
+            let (head, tail) = self.stages.split_at_mut(k);
+            let s = &mut tail[0];
+            let (nv, nsx, nr, ld) = (s.v.len(), s.ns, s.r.len(), s.ld);
+            let nu = nv - nsx;
+            // leaf variables: b_r -= K_rz b_z / d_z
+            for z in 0..s.z.len() {
+                let bz = rhs[s.z[z]] / s.zdiag[z];
+                for i in s.z_start[z]..s.z_start[z + 1] {
+                    rhs[s.r[s.zr[i].1]] -= s.zr_val[i] * bz;
+                }
+            }
+            // leaf rows: t_R = R^-1 b_R, b_V -= K_rv' t_R
+            if nr > 0 {
+                let q = &mut s.q[..nr];
+                for (qr, &r) in q.iter_mut().zip(&s.r) {
+                    *qr = rhs[r];
+                }
+                ldl_solve_rows(pulp::Scalar::new(), &s.rr, nr, q, 1);
+                for (rv_r, &t) in s.rv.chunks_exact(ld).zip(q.iter()) {
+                    if t != 0.0 {
+                        axpy(simd, &mut s.xv, -t, rv_r);
+                    }
+                }
+                for (qr, &r) in q.iter().zip(&s.r) {
+                    rhs[r] = *qr;
+                }
+            }
+            // inputs: t_U = P_uu^-1 b_U, b_S -= P_su t_U
+            if nu > 0 {
+                let tu = &mut s.wv[..nu];
+                tu.copy_from_slice(&s.xv[nsx..nv]);
+                ldl_solve_rows(pulp::Scalar::new(), &s.uu, nu, tu, 1);
+                for (i, x) in s.xv[..nsx].iter_mut().enumerate() {
+                    let p_i = &s.p[i * ld + nsx..i * ld + nv];
+                    let mut acc = 0.0;
+                    for (&pl, &t) in p_i.iter().zip(tu.iter()) {
+                        acc += pl * t;
+                    }
+                    *x -= acc;
+                }
+                s.xv[nsx..nv].copy_from_slice(tu);
+            }
+            if nsx == 0 {
+                continue;
+            }
+            // t_S = E^-1 b_D, q = b_S - P' t_S, t_D = q / E, b_prev -= C~' q
+            let q = &mut s.q[..nsx];
+            for (i, qi) in q.iter_mut().enumerate() {
+                *qi = rhs[s.d[i]] / s.e[i];
+            }
+            // q holds t_S; b_S - P' t_S into xv's state part, then swap
+            for (i, ps_i) in s.ps.chunks_exact(nsx).enumerate() {
+                let mut acc = s.xv[i];
+                for (&p, &t) in ps_i.iter().zip(q.iter()) {
+                    acc -= p * t;
+                }
+                rhs[s.d[i]] = acc;
+            }
+            for i in 0..nsx {
+                let bs = rhs[s.d[i]];
+                s.xv[i] = q[i];
+                q[i] = bs;
+                rhs[s.d[i]] = bs / s.e[i];
+            }
+            if k > 0 {
+                let prev = &mut head[k - 1];
+                let ldp = prev.ld;
+                if ldp > 0 {
+                    for (c_i, &qi) in s.c.chunks_exact(ldp).zip(q.iter()) {
+                        if qi != 0.0 {
+                            axpy(simd, &mut prev.xv, -qi, c_i);
+                        }
+                    }
+                }
+            }
+        }
+        for k in 0..nst {
+            let (head, tail) = self.stages.split_at_mut(k);
+            let s = &mut tail[0];
+            let (nv, nsx, nr, ld) = (s.v.len(), s.ns, s.r.len(), s.ld);
+            let nu = nv - nsx;
+            if k > 0 && nsx > 0 {
+                let prev = &head[k - 1];
+                let ldp = prev.ld;
+                // w = C~ x_prev; x_S = t_S - w; x_D = t_D + E^-1 P' w
+                for (qi, c_i) in s.q[..nsx].iter_mut().zip(s.c.chunks_exact(ldp)) {
+                    let mut acc = 0.0;
+                    for (&c, &x) in c_i.iter().zip(&prev.xv) {
+                        acc += c * x;
+                    }
+                    *qi = acc;
+                }
+                for (i, ps_i) in s.ps.chunks_exact(nsx).enumerate() {
+                    let mut acc = 0.0;
+                    for (&p, &w) in ps_i.iter().zip(&s.q[..nsx]) {
+                        acc += p * w;
+                    }
+                    s.xv[i] -= s.q[i];
+                    rhs[s.d[i]] += acc / s.e[i];
+                }
+            }
+            // x_U = t_U - W x_S
+            for l in 0..nu {
+                let mut acc = 0.0;
+                for (&w, &x) in s.w[l * nsx..(l + 1) * nsx].iter().zip(&s.xv[..nsx]) {
+                    acc += w * x;
+                }
+                s.xv[nsx + l] -= acc;
+            }
+            // x_R = t_R - G x_V
+            for r in 0..nr {
+                let mut acc = 0.0;
+                for (&g, &x) in s.g[r * ld..r * ld + nv].iter().zip(&s.xv) {
+                    acc += g * x;
+                }
+                rhs[s.r[r]] -= acc;
+            }
+            // x_z = (b_z - K_zr x_r) / d_z
+            for z in 0..s.z.len() {
+                let mut acc = rhs[s.z[z]];
+                for i in s.z_start[z]..s.z_start[z + 1] {
+                    acc -= s.zr_val[i] * rhs[s.r[s.zr[i].1]];
+                }
+                rhs[s.z[z]] = acc / s.zdiag[z];
+            }
+        }
+        for s in &self.stages {
+            for (&x, &va) in s.xv.iter().zip(&s.v) {
+                rhs[va] = x;
+            }
+        }
+    }
+}
+
+/// [`RiccatiLdlt::solve_kernel`] under `pulp`'s dispatch.
+struct SolveOp<'a> {
+    ric: &'a mut RiccatiLdlt,
+    rhs: &'a mut [f64],
+}
+
+impl pulp::WithSimd for SolveOp<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        if !LANES.is_multiple_of(S::F64_LANES) {
+            return self.ric.solve_kernel(pulp::Scalar::new(), self.rhs);
+        }
+        self.ric.solve_kernel(simd, self.rhs);
+    }
+}
+
+/// Width of the vectors the padded rows are cut into (the `f64` lanes of the widest
+/// vectors `pulp` dispatches to on x86-64 without AVX-512).
+const LANES: usize = 4;
+
+/// [`RiccatiLdlt::recursion`] under `pulp`'s dispatch.
+struct RecursionOp<'a>(&'a mut RiccatiLdlt);
+
+impl pulp::WithSimd for RecursionOp<'_> {
+    type Output = Option<Inertia>;
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> Option<Inertia> {
+        // rows are padded to whole groups of LANES: wider vectors take the scalar path
+        if !LANES.is_multiple_of(S::F64_LANES) {
+            return self.0.recursion(pulp::Scalar::new());
+        }
+        self.0.recursion(simd)
+    }
+}
+
+/// `y += a x` (`y` and `x` of one length), in vectors of `S` and the scalar tail: each
+/// element `y + a x` with one multiplication and one addition, whatever the width.
 #[inline(always)]
-fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-    for (yi, &xi) in y.iter_mut().zip(x) {
+fn axpy<S: Simd>(simd: S, y: &mut [f64], a: f64, x: &[f64]) {
+    let (yv, yt) = S::as_mut_simd_f64s(y);
+    let (xv, xt) = S::as_simd_f64s(&x[..yv.len() * S::F64_LANES + yt.len()]);
+    let av = simd.splat_f64s(a);
+    for (yi, &xi) in yv.iter_mut().zip(xv) {
+        *yi = simd.add_f64s(*yi, simd.mul_f64s(av, xi));
+    }
+    for (yi, &xi) in yt.iter_mut().zip(xt) {
         *yi += a * xi;
     }
 }
@@ -562,8 +769,10 @@ fn ldl_in_place(a: &mut [f64], n: usize, inertia: &mut Inertia) -> bool {
     true
 }
 
-/// `b <- A^-1 b` for the `n x m` row-major `b`, with `A = L D L'` from [`ldl_in_place`].
-fn ldl_solve_columns(f: &[f64], n: usize, b: &mut [f64], m: usize) {
+/// `b <- A^-1 b` for the `n x m` row-major `b` (rows of `m`), with `A = L D L'` from
+/// [`ldl_in_place`].
+#[inline(always)]
+fn ldl_solve_rows<S: Simd>(simd: S, f: &[f64], n: usize, b: &mut [f64], m: usize) {
     if m == 0 {
         return;
     }
@@ -573,7 +782,7 @@ fn ldl_solve_columns(f: &[f64], n: usize, b: &mut [f64], m: usize) {
         for (l, b_l) in head.chunks_exact(m).enumerate() {
             let lil = f[i * n + l];
             if lil != 0.0 {
-                axpy(b_i, -lil, b_l);
+                axpy(simd, b_i, -lil, b_l);
             }
         }
     }
@@ -589,7 +798,7 @@ fn ldl_solve_columns(f: &[f64], n: usize, b: &mut [f64], m: usize) {
         for (l, b_l) in tail.chunks_exact(m).enumerate() {
             let lli = f[(i + 1 + l) * n + i];
             if lli != 0.0 {
-                axpy(b_i, -lli, b_l);
+                axpy(simd, b_i, -lli, b_l);
             }
         }
     }
@@ -607,7 +816,7 @@ impl LinearSolver for RiccatiLdlt {
 
     fn factor(&mut self, values: &[f64]) -> FactorOutcome {
         self.scatter(values);
-        if let Some(inertia) = self.recursion() {
+        if let Some(inertia) = pulp::Arch::new().dispatch(RecursionOp(self)) {
             self.on_fallback = false;
             return FactorOutcome::Ok(inertia);
         }
@@ -621,134 +830,7 @@ impl LinearSolver for RiccatiLdlt {
             self.fallback.solve_in_place(rhs);
             return;
         }
-        debug_assert_eq!(rhs.len(), self.dim);
-        let nst = self.stages.len();
-        // forward: stages from the last to the first
-        for k in (0..nst).rev() {
-            let (head, tail) = self.stages.split_at_mut(k);
-            let s = &mut tail[0];
-            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
-            let nu = nv - nsx;
-            for z in 0..s.z.len() {
-                let bz = rhs[s.z[z]] / s.zdiag[z];
-                for i in s.z_start[z]..s.z_start[z + 1] {
-                    rhs[s.r[s.zr[i].1]] -= s.zr_val[i] * bz;
-                }
-            }
-            if nr > 0 {
-                let q = &mut s.q[..nr];
-                for (qr, &r) in q.iter_mut().zip(&s.r) {
-                    *qr = rhs[r];
-                }
-                ldl_solve_columns(&s.rr, nr, q, 1);
-                for (a, &va) in s.v.iter().enumerate() {
-                    let mut acc = 0.0;
-                    for r in 0..nr {
-                        acc += s.rv[r * nv + a] * q[r];
-                    }
-                    rhs[va] -= acc;
-                }
-                for (qr, &r) in q.iter().zip(&s.r) {
-                    rhs[r] = *qr;
-                }
-            }
-            if nu > 0 {
-                let tu = &mut s.wv[..nu];
-                for (t, &va) in tu.iter_mut().zip(&s.v[nsx..]) {
-                    *t = rhs[va];
-                }
-                ldl_solve_columns(&s.uu, nu, tu, 1);
-                for i in 0..nsx {
-                    let mut acc = 0.0;
-                    for l in 0..nu {
-                        acc += s.p[i * nv + nsx + l] * tu[l];
-                    }
-                    rhs[s.v[i]] -= acc;
-                }
-                for (t, &va) in tu.iter().zip(&s.v[nsx..]) {
-                    rhs[va] = *t;
-                }
-            }
-            // t_S = E^-1 b_D, q = b_S - P' t_S, t_D = q / E, b_prev -= C~' q
-            let q = &mut s.q[..nsx];
-            for i in 0..nsx {
-                let ts = rhs[s.d[i]] / s.e[i];
-                s.wv[i] = ts;
-            }
-            for i in 0..nsx {
-                let mut acc = rhs[s.v[i]];
-                for j in 0..nsx {
-                    acc -= s.ps[i * nsx + j] * s.wv[j];
-                }
-                q[i] = acc;
-            }
-            for i in 0..nsx {
-                rhs[s.v[i]] = s.wv[i];
-                rhs[s.d[i]] = q[i] / s.e[i];
-            }
-            if k > 0 {
-                let prev = &head[k - 1];
-                let np = prev.v.len();
-                for (b, &vb) in prev.v.iter().enumerate() {
-                    let mut acc = 0.0;
-                    for i in 0..nsx {
-                        acc += s.c[i * np + b] * q[i];
-                    }
-                    rhs[vb] -= acc;
-                }
-            }
-        }
-        // backward: stages from the first to the last
-        for k in 0..nst {
-            let (head, tail) = self.stages.split_at_mut(k);
-            let s = &mut tail[0];
-            let (nv, nsx, nr) = (s.v.len(), s.ns, s.r.len());
-            let nu = nv - nsx;
-            if k > 0 {
-                let prev = &head[k - 1];
-                let np = prev.v.len();
-                // w = C~ x_prev; x_S = t_S - w; x_D = t_D + E^-1 P' w
-                for i in 0..nsx {
-                    let mut acc = 0.0;
-                    for (b, &vb) in prev.v.iter().enumerate() {
-                        acc += s.c[i * np + b] * rhs[vb];
-                    }
-                    s.q[i] = acc;
-                }
-                for i in 0..nsx {
-                    let mut acc = 0.0;
-                    for j in 0..nsx {
-                        acc += s.ps[i * nsx + j] * s.q[j];
-                    }
-                    rhs[s.v[i]] -= s.q[i];
-                    rhs[s.d[i]] += acc / s.e[i];
-                }
-            }
-            // x_U = t_U - W x_S
-            for l in 0..nu {
-                let mut acc = 0.0;
-                for j in 0..nsx {
-                    acc += s.w[l * nsx + j] * rhs[s.v[j]];
-                }
-                rhs[s.v[nsx + l]] -= acc;
-            }
-            // x_R = t_R - G x_V
-            for r in 0..nr {
-                let mut acc = 0.0;
-                for (a, &va) in s.v.iter().enumerate() {
-                    acc += s.g[r * nv + a] * rhs[va];
-                }
-                rhs[s.r[r]] -= acc;
-            }
-            // x_z = (b_z - K_zr x_r) / d_z
-            for z in 0..s.z.len() {
-                let mut acc = rhs[s.z[z]];
-                for i in s.z_start[z]..s.z_start[z + 1] {
-                    acc -= s.zr_val[i] * rhs[s.r[s.zr[i].1]];
-                }
-                rhs[s.z[z]] = acc / s.zdiag[z];
-            }
-        }
+        pulp::Arch::new().dispatch(SolveOp { ric: self, rhs });
     }
 
     fn factor_nnz(&self) -> usize {
