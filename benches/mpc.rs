@@ -2,9 +2,10 @@
 //! a cold solve, warm closed-loop solves along a lap of the real plant, the gradient and
 //! the exact Hessian of `V` at `N = 15` (also with `dz*/dtheta`, with a reused
 //! sensitivity workspace, and the final KKT factorisation alone), warm solves for
-//! `N = 30, 60, 120`, each warm lap with the sparse and the stagewise backend of the
-//! Newton matrix, per solve and per interior-point iteration, and one learning update
-//! (100 transitions with their solves and sensitivities, the update and the projection).
+//! `N = 30, 60, 120`, each warm lap with the sparse, the stagewise and the Riccati
+//! backend of the Newton matrix, per solve and per interior-point iteration, and one
+//! learning update (100 transitions with their solves and sensitivities, the update and
+//! the projection).
 //!
 //! `cargo bench --bench mpc` measures; `cargo test --benches` runs each once (CI).
 
@@ -62,6 +63,7 @@ fn warm_lap(c: &mut Criterion, horizon: usize, backend: LinearSolverKind) {
     let mut k = first;
     let suffix = match backend {
         LinearSolverKind::Sparse => "",
+        LinearSolverKind::Riccati => " (Riccati)",
         _ => " (stagewise)",
     };
     // The lap's states from `first`, then around again (the wrap-around solve is cold).
@@ -212,12 +214,19 @@ fn learning_update(c: &mut Criterion) {
 fn benches(c: &mut Criterion) {
     learning_update(c);
     cold_solve(c);
-    warm_lap(c, 15, LinearSolverKind::Sparse);
-    warm_lap(c, 15, LinearSolverKind::Stagewise);
+    let backends = [
+        LinearSolverKind::Sparse,
+        LinearSolverKind::Stagewise,
+        LinearSolverKind::Riccati,
+    ];
+    for backend in backends {
+        warm_lap(c, 15, backend);
+    }
     sensitivities(c);
     for horizon in [30, 60, 120] {
-        warm_lap(c, horizon, LinearSolverKind::Sparse);
-        warm_lap(c, horizon, LinearSolverKind::Stagewise);
+        for backend in backends {
+            warm_lap(c, horizon, backend);
+        }
     }
 }
 

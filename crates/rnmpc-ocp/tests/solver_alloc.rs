@@ -114,26 +114,28 @@ fn warm_solves_do_not_allocate() {
             "OCP {strategy:?}: second solve allocated {n_alloc} times"
         );
 
-        // the robot's robust NMPC on the stagewise backend: the next window's solve
-        let mut r = robot_ocp(Scheme::Robust);
-        set_window(&mut r, 0);
-        let mut solver = Solver::new(
-            &r,
-            Settings {
-                mu_strategy: strategy,
-                linear_solver: LinearSolverKind::Stagewise,
-                ..Settings::default()
-            },
-        )
-        .unwrap();
-        assert!(solver.uses_stagewise_backend());
-        assert!(solver.solve(&mut r, None).unwrap().status.is_success());
-        set_window(&mut r, 1);
-        let (st, n_alloc) = count(|| solver.solve(&mut r, None).map(|s| s.status));
-        assert!(st.unwrap().is_success());
-        assert_eq!(
-            n_alloc, 0,
-            "robot, stagewise {strategy:?}: second solve allocated {n_alloc} times"
-        );
+        // the robot's robust NMPC on the backends over stages: the next window's solve
+        for kind in [LinearSolverKind::Stagewise, LinearSolverKind::Riccati] {
+            let mut r = robot_ocp(Scheme::Robust);
+            set_window(&mut r, 0);
+            let mut solver = Solver::new(
+                &r,
+                Settings {
+                    mu_strategy: strategy,
+                    linear_solver: kind,
+                    ..Settings::default()
+                },
+            )
+            .unwrap();
+            assert_eq!(solver.linear_solver_in_use(), kind);
+            assert!(solver.solve(&mut r, None).unwrap().status.is_success());
+            set_window(&mut r, 1);
+            let (st, n_alloc) = count(|| solver.solve(&mut r, None).map(|s| s.status));
+            assert!(st.unwrap().is_success());
+            assert_eq!(
+                n_alloc, 0,
+                "robot, {kind:?} {strategy:?}: second solve allocated {n_alloc} times"
+            );
+        }
     }
 }

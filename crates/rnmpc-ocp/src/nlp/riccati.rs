@@ -466,12 +466,12 @@ impl RiccatiLdlt {
                 }
                 s.g.copy_from_slice(&s.rv);
                 ldl_solve_rows(simd, &s.rr, nr, &mut s.g, ld);
-                for (rv_r, g_r) in s.rv.chunks_exact(ld).zip(s.g.chunks_exact(ld)) {
-                    for (&f, p_a) in rv_r[..nv].iter().zip(s.p.chunks_exact_mut(ld)) {
-                        if f != 0.0 {
-                            axpy(simd, p_a, -f, g_r);
-                        }
+                // P_a -= sum_r (K_rv)_ra G_r
+                for (a, p_a) in s.p.chunks_exact_mut(ld).enumerate() {
+                    for (q, rv_r) in s.q[..nr].iter_mut().zip(s.rv.chunks_exact(ld)) {
+                        *q = -rv_r[a];
                     }
+                    accumulate(simd, p_a, &s.q[..nr], &s.g, ld);
                 }
             }
             // inputs: P_uu = L D L', W = P_uu^-1 P_us, P' = P_ss - P_su W
@@ -526,18 +526,13 @@ impl RiccatiLdlt {
                 // T = P' C~, then P_{k-1} += C~' T, row by row
                 for (ps_i, t_i) in s.ps.chunks_exact(nsx).zip(s.t.chunks_exact_mut(ldp)) {
                     t_i.fill(0.0);
-                    for (&f, c_j) in ps_i.iter().zip(s.c.chunks_exact(ldp)) {
-                        if f != 0.0 {
-                            axpy(simd, t_i, f, c_j);
-                        }
-                    }
+                    accumulate(simd, t_i, ps_i, &s.c, ldp);
                 }
-                for (c_i, t_i) in s.c.chunks_exact(ldp).zip(s.t.chunks_exact(ldp)) {
-                    for (&f, p_a) in c_i[..np].iter().zip(prev.p.chunks_exact_mut(ldp)) {
-                        if f != 0.0 {
-                            axpy(simd, p_a, f, t_i);
-                        }
+                for (a, p_a) in prev.p.chunks_exact_mut(ldp).enumerate().take(np) {
+                    for (q, c_i) in s.q[..nsx].iter_mut().zip(s.c.chunks_exact(ldp)) {
+                        *q = c_i[a];
                     }
+                    accumulate(simd, p_a, &s.q[..nsx], &s.t, ldp);
                 }
             }
         }
@@ -743,6 +738,53 @@ fn axpy<S: Simd>(simd: S, y: &mut [f64], a: f64, x: &[f64]) {
     for (yi, &xi) in yt.iter_mut().zip(xt) {
         *yi += a * xi;
     }
+}
+
+/// `out += sum_j coeffs[j] rows[j]` (`rows[j] = rows[j ld..(j + 1) ld]`, `out` of
+/// length `ld`), skipping zero coefficients: each element summed over `j` in order with
+/// one multiplication and one addition per term, as [`axpy`] row by row, so every
+/// vector width gives the same result. Up to four vectors of `out` stay in registers.
+#[inline(always)]
+fn accumulate<S: Simd>(simd: S, out: &mut [f64], coeffs: &[f64], rows: &[f64], ld: usize) {
+    debug_assert_eq!(out.len(), ld);
+    if ld.is_multiple_of(S::F64_LANES) {
+        match ld / S::F64_LANES {
+            1 => return accumulate_n::<S, 1>(simd, out, coeffs, rows, ld),
+            2 => return accumulate_n::<S, 2>(simd, out, coeffs, rows, ld),
+            3 => return accumulate_n::<S, 3>(simd, out, coeffs, rows, ld),
+            4 => return accumulate_n::<S, 4>(simd, out, coeffs, rows, ld),
+            _ => {}
+        }
+    }
+    for (j, &f) in coeffs.iter().enumerate() {
+        if f != 0.0 {
+            axpy(simd, out, f, &rows[j * ld..(j + 1) * ld]);
+        }
+    }
+}
+
+/// [`accumulate`] with `out` in `N` vectors.
+#[inline(always)]
+fn accumulate_n<S: Simd, const N: usize>(
+    simd: S,
+    out: &mut [f64],
+    coeffs: &[f64],
+    rows: &[f64],
+    ld: usize,
+) {
+    let (ov, _) = S::as_mut_simd_f64s(out);
+    let mut acc: [S::f64s; N] = core::array::from_fn(|v| ov[v]);
+    for (&f, row) in coeffs.iter().zip(rows.chunks_exact(ld)) {
+        if f == 0.0 {
+            continue;
+        }
+        let fv = simd.splat_f64s(f);
+        let (rv, _) = S::as_simd_f64s(row);
+        for v in 0..N {
+            acc[v] = simd.add_f64s(acc[v], simd.mul_f64s(fv, rv[v]));
+        }
+    }
+    ov[..N].copy_from_slice(&acc);
 }
 
 /// `L D L'` of the symmetric `n x n` row-major `a` in place (unit `L` below the
@@ -1159,6 +1201,66 @@ mod tests {
         }
         assert_eq!(ric.factor(), FactorOutcome::Singular);
         assert_eq!(ric.backend().fallbacks(), 2);
+    }
+
+    /// The vector kernels (whatever width `pulp` dispatches to) and the scalar ones give
+    /// the same factor and the same solution bit for bit.
+    #[test]
+    fn vector_and_scalar_kernels_agree_bit_for_bit() {
+        let mut st = 31u64;
+        let sh = Shape {
+            stages: 5,
+            nx: 3,
+            nu: 2,
+            nr: 3,
+            leaf_vars: true,
+        };
+        let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
+        let mut a: KktMatrix<RiccatiLdlt> =
+            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
+        let mut b: KktMatrix<RiccatiLdlt> =
+            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
+        for trial in 0..10 {
+            fill(&mut a, nf, &ineq, &defining, &mut st);
+            for i in 0..nf {
+                a.values[a.diag_slot[i]] += 4.0;
+            }
+            b.values.copy_from_slice(&a.values);
+            let values = a.values.clone();
+            let ra = a.backend_mut();
+            let rb = b.backend_mut();
+            ra.scatter(&values);
+            rb.scatter(&values);
+            let ia = pulp::Arch::new().dispatch(RecursionOp(ra));
+            let ib = rb.recursion(pulp::Scalar::new());
+            assert_eq!(ia, ib, "trial {trial}");
+            assert!(ia.is_some(), "trial {trial}");
+            for (sa, sb) in ra.stages.iter().zip(&rb.stages) {
+                for (x, y) in [
+                    (&sa.p, &sb.p),
+                    (&sa.ps, &sb.ps),
+                    (&sa.g, &sb.g),
+                    (&sa.t, &sb.t),
+                ] {
+                    assert!(
+                        x.iter()
+                            .zip(y.iter())
+                            .all(|(u, v)| u.to_bits() == v.to_bits()),
+                        "trial {trial}: factors differ"
+                    );
+                }
+            }
+            ra.on_fallback = false;
+            rb.on_fallback = false;
+            let rhs: Vec<f64> = (0..dim).map(|_| rng(&mut st)).collect();
+            let (mut xa, mut xb) = (rhs.clone(), rhs);
+            ra.solve_in_place(&mut xa);
+            rb.solve_kernel(pulp::Scalar::new(), &mut xb);
+            assert!(
+                xa.iter().zip(&xb).all(|(u, v)| u.to_bits() == v.to_bits()),
+                "trial {trial}: solutions differ"
+            );
+        }
     }
 
     /// Structures the recursion does not take are refused by the analysis, naming the
