@@ -6,8 +6,10 @@
 //! the values and the iterative refinement and calls a backend through this trait; the
 //! sparse `L D L^T` with 2x2 pivots ([`Ldlt`](super::ldlt::Ldlt)) serves any pattern; the
 //! block-tridiagonal `L D L^T` over stages ([`StagewiseLdlt`](super::stagewise::StagewiseLdlt))
-//! serves the patterns whose nodes carry stages. [`Backend`] is the interior-point
-//! iteration's choice between them, made once per structure.
+//! serves the patterns whose nodes carry stages, and the Riccati recursion
+//! ([`RiccatiLdlt`](super::riccati::RiccatiLdlt)) those whose stages have an optimal
+//! control problem's structure. [`Backend`] is the interior-point iteration's choice
+//! among them, made once per structure.
 
 use super::ldlt::Ldlt;
 use super::riccati::RiccatiLdlt;

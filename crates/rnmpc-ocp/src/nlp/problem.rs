@@ -120,9 +120,9 @@ pub trait Nlp {
     ) -> EvalResult<()>;
 
     /// The stages of a problem shaped like an optimal control problem, or `None` (the
-    /// default). With stages, [`LinearSolverKind::Stagewise`](super::LinearSolverKind)
-    /// (or `Auto`) factorises the Newton matrix stage by stage, in time linear in their
-    /// number.
+    /// default). With stages, [`LinearSolverKind::Riccati`](super::LinearSolverKind),
+    /// `Stagewise` or `Auto` factorises the Newton matrix stage by stage, in time linear
+    /// in their number.
     ///
     /// Like the other structure queries this must not change during a workspace's life.
     fn stages(&self) -> Option<Stages> {

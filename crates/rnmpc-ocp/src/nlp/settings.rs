@@ -225,11 +225,11 @@ pub struct Settings {
     /// solver's memory is kept).
     pub pivot_pairs: PivotPairs,
     /// The backend of the Newton matrix's factorisation (IPOPT's `linear_solver` picks
-    /// among sparse codes; default [`LinearSolverKind::Sparse`]). Where both factorise,
-    /// they give the same inertia and solutions equal to rounding; the stagewise one
-    /// also pivots an input that acts only through the dynamics, where the sparse
-    /// order meets a zero pivot (`docs/solver.md`, "Linear solvers", with the measured
-    /// costs). Changing it rebuilds the outer workspace's symbolic analysis, like
+    /// among sparse codes; default [`LinearSolverKind::Sparse`]). Where several
+    /// factorise, they give the same inertia and solutions equal to rounding; the
+    /// backends over stages also pivot an input that acts only through the dynamics,
+    /// where the sparse order meets a zero pivot, and the Riccati one is the cheapest on
+    /// an OCP (`docs/solver.md`, "Linear solvers", with the measured costs). Changing it rebuilds the outer workspace's symbolic analysis, like
     /// [`Settings::pivot_pairs`] (the previous workspace is kept, so that switching back
     /// does not rebuild; the solver's memory is kept).
     pub linear_solver: LinearSolverKind,
