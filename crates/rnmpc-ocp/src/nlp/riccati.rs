@@ -105,8 +105,12 @@ struct Stage {
     /// `|U| x |U|`: `L D L'` of `P_uu`; `|U| x |S|`: `W = P_uu^-1 P_us`.
     uu: Vec<f64>,
     w: Vec<f64>,
-    /// `|S| x |S|`: `P'_k`.
+    /// `|S| x lds`: `P'_k`, symmetrised, rows padded to `lds` (`|S|` rounded up to
+    /// whole vectors).
     ps: Vec<f64>,
+    lds: usize,
+    /// `|V_{k-1}| x lds`: `C~_k'`.
+    ct: Vec<f64>,
     /// The defining rows' entries on their states and their diagonals.
     e: Vec<f64>,
     ddiag: Vec<f64>,
@@ -117,6 +121,7 @@ struct Stage {
     /// Work vectors of the solve (`|S|` or `|R|`, `|U|`), and the stage's `V` part of
     /// the solve's vector (padded to `ld`).
     q: Vec<f64>,
+    q2: Vec<f64>,
     wv: Vec<f64>,
     xv: Vec<f64>,
 }
@@ -377,12 +382,15 @@ impl RiccatiLdlt {
             s.g = vec![0.0; nr * ld];
             s.uu = vec![0.0; nu * nu];
             s.w = vec![0.0; nu * nsx];
-            s.ps = vec![0.0; nsx * nsx];
+            s.lds = nsx.div_ceil(LANES) * LANES;
+            s.ps = vec![0.0; nsx * s.lds];
+            s.ct = vec![0.0; nprev[k] * s.lds];
             s.e = vec![0.0; nsx];
             s.ddiag = vec![0.0; nsx];
             s.c = vec![0.0; nsx * nprev[k]];
             s.t = vec![0.0; nsx * nprev[k]];
-            s.q = vec![0.0; nsx.max(nr)];
+            s.q = vec![0.0; s.lds.max(nr)];
+            s.q2 = vec![0.0; s.lds];
             s.wv = vec![0.0; nv];
             s.xv = vec![0.0; ld];
         }
@@ -429,7 +437,9 @@ impl RiccatiLdlt {
                 Dest::C(k, i, b) => {
                     let (head, tail) = self.stages.split_at_mut(k as usize);
                     let nprev = head[k as usize - 1].ld;
-                    tail[0].c[i as usize * nprev + b as usize] = v;
+                    let s = &mut tail[0];
+                    s.c[i as usize * nprev + b as usize] = v;
+                    s.ct[b as usize * s.lds + i as usize] = v;
                 }
             }
         }
@@ -492,12 +502,22 @@ impl RiccatiLdlt {
             if nsx == 0 {
                 continue;
             }
-            for (p_i, ps_i) in s.p.chunks_exact(ld).zip(s.ps.chunks_exact_mut(nsx)) {
+            let lds = s.lds;
+            for (p_i, ps_i) in s.p.chunks_exact(ld).zip(s.ps.chunks_exact_mut(lds)) {
+                let ps_i = &mut ps_i[..nsx];
                 ps_i.copy_from_slice(&p_i[..nsx]);
                 for (&f, w_l) in p_i[nsx..nv].iter().zip(s.w.chunks_exact(nsx)) {
                     if f != 0.0 {
                         axpy(pulp::Scalar::new(), ps_i, -f, w_l);
                     }
+                }
+            }
+            // symmetric to the bit (the lower triangle mirrored), so that the solve may
+            // take P' by rows
+            for i in 1..nsx {
+                let (head, tail) = s.ps.split_at_mut(i * lds);
+                for (j, &v) in tail[..i].iter().enumerate() {
+                    head[j * lds + i] = v;
                 }
             }
             if s.ps.iter().any(|v| !v.is_finite()) {
@@ -523,11 +543,21 @@ impl RiccatiLdlt {
                         *v *= inv;
                     }
                 }
-                // T = P' C~, then P_{k-1} += C~' T, row by row
-                for (ps_i, t_i) in s.ps.chunks_exact(nsx).zip(s.t.chunks_exact_mut(ldp)) {
-                    t_i.fill(0.0);
-                    accumulate(simd, t_i, ps_i, &s.c, ldp);
+                // C~' by rows: the scattered C' with column i divided by e_i
+                for i in 0..nsx {
+                    s.q2[i] = 1.0 / s.e[i];
                 }
+                for ct_b in s.ct.chunks_exact_mut(lds) {
+                    for (v, &inv) in ct_b[..nsx].iter_mut().zip(&s.q2[..nsx]) {
+                        *v *= inv;
+                    }
+                }
+                // T = P' C~, then P_{k-1} += C~' T, row by row
+                for (ps_i, t_i) in s.ps.chunks_exact(lds).zip(s.t.chunks_exact_mut(ldp)) {
+                    t_i.fill(0.0);
+                    accumulate(simd, t_i, &ps_i[..nsx], &s.c, ldp);
+                }
+
                 for (a, p_a) in prev.p.chunks_exact_mut(ldp).enumerate().take(np) {
                     for (q, c_i) in s.q[..nsx].iter_mut().zip(s.c.chunks_exact(ldp)) {
                         *q = c_i[a];
@@ -601,24 +631,20 @@ impl RiccatiLdlt {
                 continue;
             }
             // t_S = E^-1 b_D, q = b_S - P' t_S, t_D = q / E, b_prev -= C~' q
-            let q = &mut s.q[..nsx];
-            for (i, qi) in q.iter_mut().enumerate() {
-                *qi = rhs[s.d[i]] / s.e[i];
+            let lds = s.lds;
+            let (ts, q) = (&mut s.q2[..lds], &mut s.q[..lds]);
+            for (i, t) in ts[..nsx].iter_mut().enumerate() {
+                *t = rhs[s.d[i]] / s.e[i];
             }
-            // q holds t_S; b_S - P' t_S into xv's state part, then swap
-            for (i, ps_i) in s.ps.chunks_exact(nsx).enumerate() {
-                let mut acc = s.xv[i];
-                for (&p, &t) in ps_i.iter().zip(q.iter()) {
-                    acc -= p * t;
-                }
-                rhs[s.d[i]] = acc;
-            }
+            q.fill(0.0);
+            accumulate(simd, q, &ts[..nsx], &s.ps, lds);
             for i in 0..nsx {
-                let bs = rhs[s.d[i]];
-                s.xv[i] = q[i];
-                q[i] = bs;
-                rhs[s.d[i]] = bs / s.e[i];
+                let qi = s.xv[i] - q[i];
+                q[i] = qi;
+                s.xv[i] = ts[i];
+                rhs[s.d[i]] = qi / s.e[i];
             }
+            let q = &s.q[..nsx];
             if k > 0 {
                 let prev = &mut head[k - 1];
                 let ldp = prev.ld;
@@ -638,22 +664,16 @@ impl RiccatiLdlt {
             let nu = nv - nsx;
             if k > 0 && nsx > 0 {
                 let prev = &head[k - 1];
-                let ldp = prev.ld;
                 // w = C~ x_prev; x_S = t_S - w; x_D = t_D + E^-1 P' w
-                for (qi, c_i) in s.q[..nsx].iter_mut().zip(s.c.chunks_exact(ldp)) {
-                    let mut acc = 0.0;
-                    for (&c, &x) in c_i.iter().zip(&prev.xv) {
-                        acc += c * x;
-                    }
-                    *qi = acc;
-                }
-                for (i, ps_i) in s.ps.chunks_exact(nsx).enumerate() {
-                    let mut acc = 0.0;
-                    for (&p, &w) in ps_i.iter().zip(&s.q[..nsx]) {
-                        acc += p * w;
-                    }
-                    s.xv[i] -= s.q[i];
-                    rhs[s.d[i]] += acc / s.e[i];
+                let (lds, np) = (s.lds, prev.v.len());
+                let (w, pw) = (&mut s.q[..lds], &mut s.q2[..lds]);
+                w.fill(0.0);
+                accumulate(simd, w, &prev.xv[..np], &s.ct, lds);
+                pw.fill(0.0);
+                accumulate(simd, pw, &w[..nsx], &s.ps, lds);
+                for i in 0..nsx {
+                    s.xv[i] -= w[i];
+                    rhs[s.d[i]] += pw[i] / s.e[i];
                 }
             }
             // x_U = t_U - W x_S
