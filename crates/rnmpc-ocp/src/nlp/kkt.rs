@@ -464,6 +464,7 @@ pub(crate) fn inf_norm(v: &[f64]) -> f64 {
 pub(crate) mod tests {
     use super::*;
     use crate::nlp::ldlt::PAIR_FIRST;
+    use crate::nlp::linear_solver::Inertia;
 
     /// SplitMix64 numbers in `[-1, 1)`.
     pub(crate) fn rng(state: &mut u64) -> f64 {
@@ -491,6 +492,18 @@ pub(crate) mod tests {
             }
         }
         dense
+    }
+
+    /// The inertia of the dense matrix of `kkt` (its eigenvalues' signs).
+    pub(crate) fn dense_inertia<S: LinearSolver>(kkt: &KktMatrix<S>) -> Inertia {
+        let dim = kkt.dim;
+        let dense = dense_of(kkt);
+        let m = faer::Mat::<f64>::from_fn(dim, dim, |i, j| dense[i * dim + j]);
+        let ev = m.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+        Inertia {
+            positive: ev.iter().filter(|v| **v > 0.0).count(),
+            negative: ev.iter().filter(|v| **v < 0.0).count(),
+        }
     }
 
     /// Solves with at most `steps` refinement steps: backward error below 1e-12 and the

@@ -916,7 +916,7 @@ impl LinearSolver for RiccatiLdlt {
 mod tests {
     use super::*;
     use crate::nlp::kkt::KktMatrix;
-    use crate::nlp::kkt::tests::{dense_of, rng};
+    use crate::nlp::kkt::tests::{dense_inertia, dense_of, rng};
     use crate::nlp::linear_solver::Staged;
 
     /// The shape of a random OCP-like Newton matrix.
@@ -930,24 +930,57 @@ mod tests {
         leaf_vars: bool,
     }
 
+    /// The pattern of an OCP's Newton matrix (see [`pattern`]).
+    struct Ocp {
+        dim: usize,
+        nf: usize,
+        hess: Vec<(usize, usize)>,
+        jac: Vec<(usize, usize)>,
+        /// The stage of every node.
+        stage: Vec<usize>,
+        /// The defining rows with their states.
+        defining: Vec<(usize, usize)>,
+        /// Which rows are inequalities.
+        ineq: Vec<bool>,
+    }
+
+    impl Ocp {
+        /// A KKT matrix of the pattern on the Riccati backend.
+        fn riccati(&self) -> Result<KktMatrix<RiccatiLdlt>, SolverError> {
+            KktMatrix::new(
+                self.dim,
+                self.nf,
+                &self.hess,
+                &self.jac,
+                &[],
+                Some((&self.stage, Staged::Riccati)),
+            )
+        }
+
+        /// Random values: Hessians of either sign (some diagonals zero before the shift
+        /// of 4 that keeps the sparse backend, which does not pair here, away from zero
+        /// pivots), leaf variables' diagonals alike, inequality rows `-D < 0`, defining
+        /// rows 0 on the diagonal and a random entry on their state.
+        fn fill(&self, kkt: &mut KktMatrix<impl LinearSolver>, st: &mut u64) {
+            for v in kkt.values.iter_mut() {
+                *v = rng(st);
+            }
+            for i in 0..self.nf {
+                let r = rng(st);
+                kkt.values[kkt.diag_slot[i]] = 4.0 + if r > 0.7 { 0.0 } else { 3.0 * r };
+            }
+            for (k, &is_ineq) in self.ineq.iter().enumerate() {
+                kkt.values[kkt.diag_slot[self.nf + k]] =
+                    if is_ineq { -0.1 * (1.5 + rng(st)) } else { 0.0 };
+            }
+        }
+    }
+
     /// The pattern of an OCP's Newton matrix: per stage `nx` states, `nu` inputs (none
     /// at the last stage), `nr` leaf rows on all of the stage's states and inputs (and
     /// on a leaf variable each), and the `nx` rows defining the states (from the
-    /// previous stage's states and inputs; an initial row at stage 0). Returns the
-    /// dimension, `n_primal`, the Hessian and Jacobian entries, the stage of every
-    /// node, the defining rows with their states, and which rows are inequalities.
-    #[allow(clippy::type_complexity)]
-    fn pattern(
-        sh: Shape,
-    ) -> (
-        usize,
-        usize,
-        Vec<(usize, usize)>,
-        Vec<(usize, usize)>,
-        Vec<usize>,
-        Vec<(usize, usize)>,
-        Vec<bool>,
-    ) {
+    /// previous stage's states and inputs; an initial row at stage 0).
+    fn pattern(sh: Shape) -> Ocp {
         let mut stage = Vec::new();
         let (mut x_of, mut u_of, mut z_of) = (Vec::new(), Vec::new(), Vec::new());
         for t in 0..sh.stages {
@@ -1000,40 +1033,14 @@ mod tests {
                 row += 1;
             }
         }
-        (row, nf, hess, jac, stage, defining, ineq)
-    }
-
-    /// Random values: Hessians of either sign (some diagonals zero), leaf variables'
-    /// diagonals positive, inequality rows `-D < 0`, defining rows 0 on the diagonal and
-    /// a random non-zero entry on their state.
-    fn fill(
-        kkt: &mut KktMatrix<impl LinearSolver>,
-        nf: usize,
-        ineq: &[bool],
-        defining: &[(usize, usize)],
-        st: &mut u64,
-    ) {
-        for v in kkt.values.iter_mut() {
-            *v = rng(st);
-        }
-        for i in 0..nf {
-            let r = rng(st);
-            kkt.values[kkt.diag_slot[i]] = if r > 0.7 { 0.0 } else { 3.0 * r };
-        }
-        for (k, &is_ineq) in ineq.iter().enumerate() {
-            kkt.values[kkt.diag_slot[nf + k]] = if is_ineq { -0.1 * (1.5 + rng(st)) } else { 0.0 };
-        }
-        let _ = defining;
-    }
-
-    fn dense_inertia(kkt: &KktMatrix<impl LinearSolver>) -> Inertia {
-        let dim = kkt.dim;
-        let dense = dense_of(kkt);
-        let m = faer::Mat::<f64>::from_fn(dim, dim, |i, j| dense[i * dim + j]);
-        let ev = m.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
-        Inertia {
-            positive: ev.iter().filter(|v| **v > 0.0).count(),
-            negative: ev.iter().filter(|v| **v < 0.0).count(),
+        Ocp {
+            dim: row,
+            nf,
+            hess,
+            jac,
+            stage,
+            defining,
+            ineq,
         }
     }
 
@@ -1058,17 +1065,12 @@ mod tests {
                                 leaf_vars,
                             };
                             let trial = format!("{sh:?} rep {rep}");
-                            let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
+                            let ocp = pattern(sh);
+                            let dim = ocp.dim;
                             let mut sparse: KktMatrix<Ldlt> =
-                                KktMatrix::new(dim, nf, &hess, &jac, &[], None).unwrap();
-                            let ric = KktMatrix::<RiccatiLdlt>::new(
-                                dim,
-                                nf,
-                                &hess,
-                                &jac,
-                                &[],
-                                Some((&stage, Staged::Riccati)),
-                            );
+                                KktMatrix::new(dim, ocp.nf, &ocp.hess, &ocp.jac, &[], None)
+                                    .unwrap();
+                            let ric = ocp.riccati();
                             // a leaf row on x_0 alone cannot be told from its initial row
                             let ambiguous =
                                 nx == 1 && !leaf_vars && nr > 0 && (nu == 0 || stages == 1);
@@ -1081,11 +1083,7 @@ mod tests {
                                 Err(e) => panic!("{trial}: {e}"),
                             };
                             assert_eq!(ric.backend().num_stages(), stages);
-                            fill(&mut sparse, nf, &ineq, &defining, &mut st);
-                            for i in 0..nf {
-                                // away from singular: the sparse backend does not pair
-                                sparse.values[sparse.diag_slot[i]] += 4.0;
-                            }
+                            ocp.fill(&mut sparse, &mut st);
                             ric.values.copy_from_slice(&sparse.values);
                             let before = ric.backend().fallbacks();
                             let fr = ric.factor();
@@ -1145,14 +1143,11 @@ mod tests {
             nr: 2,
             leaf_vars: true,
         };
-        let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
-        let mut ric: KktMatrix<RiccatiLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
+        let ocp = pattern(sh);
+        let dim = ocp.dim;
+        let mut ric = ocp.riccati().unwrap();
         for trial in 0..20 {
-            fill(&mut ric, nf, &ineq, &defining, &mut st);
-            for i in 0..nf {
-                ric.values[ric.diag_slot[i]] += 4.0;
-            }
+            ocp.fill(&mut ric, &mut st);
             assert!(matches!(ric.factor(), FactorOutcome::Ok(_)), "{trial}");
             assert_eq!(ric.backend().fallbacks(), 0, "{trial}");
             let dense = dense_of(&ric);
@@ -1180,13 +1175,10 @@ mod tests {
             nr: 1,
             leaf_vars: true,
         };
-        let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
-        let mut ric: KktMatrix<RiccatiLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
-        fill(&mut ric, nf, &ineq, &defining, &mut st);
-        for i in 0..nf {
-            ric.values[ric.diag_slot[i]] += 4.0;
-        }
+        let ocp = pattern(sh);
+        let (nf, stage) = (ocp.nf, &ocp.stage);
+        let mut ric = ocp.riccati().unwrap();
+        ocp.fill(&mut ric, &mut st);
         let base = ric.values.clone();
         let check = |ric: &mut KktMatrix<RiccatiLdlt>, what: &str| {
             let FactorOutcome::Ok(inertia) = ric.factor() else {
@@ -1201,7 +1193,7 @@ mod tests {
         check(&mut ric, "regular");
         assert_eq!(ric.backend().fallbacks(), 0);
         // -delta_c on every defining row
-        for &(r, _) in &defining {
+        for &(r, _) in &ocp.defining {
             ric.values[ric.diag_slot[r]] = -1e-8;
         }
         check(&mut ric, "delta_c");
@@ -1235,16 +1227,11 @@ mod tests {
             nr: 3,
             leaf_vars: true,
         };
-        let (dim, nf, hess, jac, stage, defining, ineq) = pattern(sh);
-        let mut a: KktMatrix<RiccatiLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
-        let mut b: KktMatrix<RiccatiLdlt> =
-            KktMatrix::new(dim, nf, &hess, &jac, &[], Some((&stage, Staged::Riccati))).unwrap();
+        let ocp = pattern(sh);
+        let dim = ocp.dim;
+        let (mut a, mut b) = (ocp.riccati().unwrap(), ocp.riccati().unwrap());
         for trial in 0..10 {
-            fill(&mut a, nf, &ineq, &defining, &mut st);
-            for i in 0..nf {
-                a.values[a.diag_slot[i]] += 4.0;
-            }
+            ocp.fill(&mut a, &mut st);
             b.values.copy_from_slice(&a.values);
             let values = a.values.clone();
             let ra = a.backend_mut();
@@ -1295,7 +1282,14 @@ mod tests {
             nr: 1,
             leaf_vars: false,
         };
-        let (dim, nf, hess, jac, stage, _, _) = pattern(sh);
+        let Ocp {
+            dim,
+            nf,
+            hess,
+            jac,
+            stage,
+            ..
+        } = pattern(sh);
         let refused = |hess: &[(usize, usize)], jac: &[(usize, usize)], stage: &[usize]| {
             KktMatrix::<RiccatiLdlt>::new(dim, nf, hess, jac, &[], Some((stage, Staged::Riccati)))
                 .map(|_| ())

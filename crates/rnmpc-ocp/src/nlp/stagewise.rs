@@ -931,7 +931,7 @@ impl LinearSolver for StagewiseLdlt {
 mod tests {
     use super::*;
     use crate::nlp::kkt::KktMatrix;
-    use crate::nlp::kkt::tests::{dense_of, rng};
+    use crate::nlp::kkt::tests::{dense_inertia, rng};
     use crate::nlp::ldlt::Ldlt;
     use crate::nlp::linear_solver::Staged;
 
@@ -1017,18 +1017,6 @@ mod tests {
         }
         for (k, &is_ineq) in ineq.iter().enumerate() {
             kkt.values[kkt.diag_slot[nf + k]] = if is_ineq { -0.1 * (1.5 + rng(st)) } else { 0.0 };
-        }
-    }
-
-    /// The inertia of the dense matrix.
-    fn dense_inertia(kkt: &KktMatrix<impl LinearSolver>) -> Inertia {
-        let dim = kkt.dim;
-        let dense = dense_of(kkt);
-        let m = faer::Mat::<f64>::from_fn(dim, dim, |i, j| dense[i * dim + j]);
-        let ev = m.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
-        Inertia {
-            positive: ev.iter().filter(|v| **v > 0.0).count(),
-            negative: ev.iter().filter(|v| **v < 0.0).count(),
         }
     }
 
