@@ -8,7 +8,7 @@ use rnmpc_ocp::ocp::Scheme;
 
 use crate::AppError;
 use crate::closed_loop::run_scheme;
-use crate::mpc::closed_loop_settings;
+use crate::mpc::scenario_settings;
 use crate::simulate::trajectory_csv;
 
 /// Options of `rl-rnmpc closed-loop`.
@@ -71,7 +71,12 @@ pub fn closed_loop(options: &ClosedLoopOptions) -> Result<String, AppError> {
     }
     let steps = options.steps.unwrap_or(scenario.reference.lap_steps);
     check_steps("--steps", steps)?;
-    let r = run_scheme(&scenario, options.scheme, &closed_loop_settings(), steps)?;
+    let r = run_scheme(
+        &scenario,
+        options.scheme,
+        &scenario_settings(&scenario),
+        steps,
+    )?;
     if let Some(path) = &options.csv {
         std::fs::write(path, trajectory_csv(&r.run)).map_err(|source| AppError::Write {
             path: path.display().to_string(),

@@ -34,7 +34,7 @@ use rnmpc_ocp::ocp::Scheme;
 use crate::AppError;
 use crate::closed_loop::run_scheme;
 use crate::closed_loop_cli::percentile;
-use crate::mpc::closed_loop_settings;
+use crate::mpc::scenario_settings;
 use crate::stats::PairedChange;
 
 /// The confidence level of every interval of the evaluation.
@@ -461,7 +461,7 @@ pub fn evaluate(
             .map(|&(c, i)| {
                 let mut s = scenarios[c].clone();
                 s.seeds.base = options.seeds[i];
-                let r = run_scheme(&s, candidates[c].scheme, &closed_loop_settings(), steps)?;
+                let r = run_scheme(&s, candidates[c].scheme, &scenario_settings(&s), steps)?;
                 bar.inc(steps as u64);
                 let lap_costs: Vec<f64> = r.run.laps.iter().map(|l| l.cost).collect();
                 let mut times = r.solve_times.clone();

@@ -45,7 +45,7 @@ use crate::checkpoint::{
 };
 use crate::closed_loop::FallbackPlan;
 use crate::features::{DEFAULT_HARMONICS, RobotFeatures};
-use crate::mpc::{Evaluation, MpcController, Start, closed_loop_settings};
+use crate::mpc::{Evaluation, MpcController, Start, scenario_settings};
 
 /// The robust NMPC as a parameterised Q-function (state `(px, py, psi, k)`).
 #[derive(Debug)]
@@ -64,7 +64,8 @@ impl RobotQ {
     /// # Errors
     /// [`AppError`] if the scenario does not fit the OCP.
     pub fn new(scenario: &Scenario) -> Result<Self, AppError> {
-        let controller = MpcController::new(scenario, Scheme::Robust, &closed_loop_settings())?;
+        let controller =
+            MpcController::new(scenario, Scheme::Robust, &scenario_settings(scenario))?;
         Ok(Self {
             controller,
             lower: scenario.input_bounds.lower,

@@ -122,6 +122,16 @@ pub fn closed_loop_settings() -> Settings {
     }
 }
 
+/// [`closed_loop_settings`] with the scenario's choices (its `solver` section: the
+/// backend of the Newton matrix), the settings of every controller the application
+/// builds for the scenario.
+pub fn scenario_settings(scenario: &Scenario) -> Settings {
+    Settings {
+        linear_solver: scenario.solver.linear_solver,
+        ..closed_loop_settings()
+    }
+}
+
 /// The settings of a warm-started solve derived from cold ones: primal and dual warm
 /// start (`warm_start_init_point`) with a small initial barrier, as IPOPT recommends.
 ///

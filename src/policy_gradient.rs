@@ -39,7 +39,7 @@ use crate::AppError;
 use crate::closed_loop::FallbackPlan;
 use crate::features::{RobotFeatures, tie_map, tracking_error};
 use crate::learn::robot_constraints;
-use crate::mpc::{Evaluation, MpcController, closed_loop_settings};
+use crate::mpc::{Evaluation, MpcController, scenario_settings};
 
 /// The noise features of [`RobotPolicy`]: the disturbance `d` that explains the
 /// transition under the MPC model (3), its products `d_i d_j` (6), and `e_i d_j` with the
@@ -76,7 +76,8 @@ impl RobotPolicy {
     /// # Errors
     /// [`AppError`] if the scenario does not fit the OCP.
     pub fn new(scenario: &Scenario, harmonics: usize) -> Result<Self, AppError> {
-        let controller = MpcController::new(scenario, Scheme::Robust, &closed_loop_settings())?;
+        let controller =
+            MpcController::new(scenario, Scheme::Robust, &scenario_settings(scenario))?;
         Ok(Self {
             controller,
             lower: scenario.input_bounds.lower,

@@ -24,6 +24,7 @@ use rnmpc_model::linalg::symmetric_eigenvalues;
 use rnmpc_model::obstacles::EllipticObstacles;
 use rnmpc_model::tracking::{QuadraticTerminal, QuadraticTracking};
 use rnmpc_model::unicycle::DisturbedUnicycle;
+use rnmpc_ocp::nlp::LinearSolverKind;
 use rnmpc_ocp::ocp::{FeedbackGain, Margin, ThetaLayout};
 use serde::{Deserialize, Serialize};
 use wmr_sim::closed_loop::Track;
@@ -527,6 +528,21 @@ pub struct Scenario {
     /// The held-out evaluation of learned parameters (default: [`EvaluationSpec::default`]).
     #[serde(default)]
     pub evaluation: EvaluationSpec,
+    /// How the controllers' NLPs are solved (default: [`SolverSpec::default`]).
+    #[serde(default)]
+    pub solver: SolverSpec,
+}
+
+/// How every controller of the scenario solves its NLP, on top of
+/// [`crate::mpc::closed_loop_settings`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSpec {
+    /// The backend of the Newton matrix (default `Sparse`, with which every published
+    /// number was computed; `Riccati` takes about 22 % fewer instructions per iteration
+    /// on the robust OCP, `docs/solver.md`, "Linear solvers").
+    #[serde(default)]
+    pub linear_solver: LinearSolverKind,
 }
 
 /// The longest MPC horizon (stages).

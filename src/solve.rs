@@ -18,7 +18,7 @@ use serde::Serialize;
 use crate::scenario::ThetaSpec;
 
 use crate::AppError;
-use crate::mpc::{MpcController, closed_loop_settings};
+use crate::mpc::{MpcController, scenario_settings};
 
 /// Options of `rl-rnmpc solve`.
 #[derive(Debug, Clone)]
@@ -153,7 +153,7 @@ pub fn solve(options: &SolveOptions) -> Result<SolveReport, AppError> {
     };
     let settings = Settings {
         tol: 1e-10,
-        ..closed_loop_settings()
+        ..scenario_settings(&scenario)
     };
     let mut controller = MpcController::new(&scenario, options.scheme, &settings)?;
     controller.set_theta(&theta)?;

@@ -39,7 +39,7 @@ use crate::evaluate::{Candidate, Evaluation, EvaluationOptions, evaluate, sweep_
 use crate::learn::{
     LearningConfig, learning_csv_header, learning_csv_row, run_learning, theta_ron,
 };
-use crate::mpc::{build_ocp, closed_loop_settings};
+use crate::mpc::{build_ocp, scenario_settings};
 use crate::policy_gradient::{DpgConfig, as_update_report, run_dpg};
 
 /// The closed loops of a learning seed.
@@ -229,7 +229,7 @@ fn closed_loop_job(
     let r = run_scheme_observed(
         scenario,
         scheme,
-        &closed_loop_settings(),
+        &scenario_settings(scenario),
         steps,
         keep,
         &mut |_| bar.inc(1),
@@ -912,6 +912,7 @@ pub fn study_cli(options: &StudyCliOptions) -> Result<String, AppError> {
     let _ = writeln!(meta, "std_d1={}", scenario.noise.std_d1);
     let _ = writeln!(meta, "std_d2={}", scenario.noise.std_d2);
     let _ = writeln!(meta, "margin={:?}", scenario.robust.margin);
+    let _ = writeln!(meta, "linear_solver={:?}", scenario.solver.linear_solver);
     let _ = writeln!(meta, "lap_steps={}", scenario.reference.lap_steps);
     let layout = crate::scenario::ThetaSpec::layout(scenario.horizon);
     let _ = writeln!(

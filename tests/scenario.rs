@@ -340,3 +340,47 @@ fn a_missing_file_is_an_io_error_naming_the_path() {
     assert!(matches!(err, ScenarioError::Io { .. }));
     assert!(err.to_string().contains("/nonexistent/scenario.ron"));
 }
+
+/// The optional `solver` section: absent from the shipped file (the sparse backend, with
+/// which the published numbers were computed), `Riccati` chosen by a scenario reaches
+/// every controller's settings and drives the same closed loop to rounding, and an
+/// unknown backend is a parse error with its position.
+#[test]
+fn the_solver_section_chooses_the_backend() {
+    use rl_rnmpc::closed_loop::run_scheme;
+    use rl_rnmpc::mpc::scenario_settings;
+    use rnmpc_ocp::nlp::LinearSolverKind;
+    use rnmpc_ocp::ocp::Scheme;
+
+    let shipped = paper();
+    assert_eq!(shipped.solver.linear_solver, LinearSolverKind::Sparse);
+    let text = include_str!("../scenarios/wmr_paper.ron");
+    let end = text.rfind(')').unwrap();
+    let with = |backend: &str| {
+        format!(
+            "{}    solver: (linear_solver: {backend}),\n{}",
+            &text[..end],
+            &text[end..]
+        )
+    };
+    let riccati = Scenario::from_ron_str(&with("Riccati"), "riccati.ron").unwrap();
+    assert_eq!(riccati.solver.linear_solver, LinearSolverKind::Riccati);
+    assert_eq!(
+        scenario_settings(&riccati).linear_solver,
+        LinearSolverKind::Riccati
+    );
+    let a = run_scheme(&shipped, Scheme::Robust, &scenario_settings(&shipped), 40).unwrap();
+    let b = run_scheme(&riccati, Scheme::Robust, &scenario_settings(&riccati), 40).unwrap();
+    assert_eq!(a.statuses.failed, 0);
+    assert_eq!(b.statuses.failed, 0);
+    for (x, y) in a.run.steps.iter().zip(&b.run.steps) {
+        for (u, v) in x.state.iter().zip(&y.state) {
+            assert!((u - v).abs() < 1e-9, "{u} vs {v}");
+        }
+    }
+    let e = Scenario::from_ron_str(&with("Cholesky"), "bad.ron")
+        .unwrap_err()
+        .to_string();
+    eprintln!("{e}");
+    assert!(e.contains("bad.ron") && e.contains("Cholesky"), "{e}");
+}

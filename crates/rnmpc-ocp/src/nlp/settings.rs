@@ -91,6 +91,7 @@ pub enum PivotPairs {
 /// Which backend factorises the Newton matrix ([`Settings::linear_solver`],
 /// `docs/solver.md`, "Linear solvers").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum LinearSolverKind {
     /// The sparse `L D L^T` on a constrained AMD ordering, for any structure.
     #[default]
