@@ -195,45 +195,61 @@ impl RiccatiLdlt {
             let prev_adjacent = k > 0 && ids[k] - ids[k - 1] == 1;
             let mut states = Vec::new();
             let mut def = Vec::new();
-            for &i in &nodes[k] {
-                if is_var(i) {
-                    continue;
-                }
-                let own: Vec<usize> = adj[i].iter().copied().filter(|&j| st[j] == k).collect();
-                let earlier = adj[i].iter().any(|&j| st[j] + 1 == k);
-                let defining = own.len() == 1
-                    && is_var(own[0])
-                    && if k == 0 { adj[i].len() == 1 } else { earlier };
-                if defining {
+            // A row with one neighbour in the stage, a variable, defines it: first the rows
+            // that also touch the previous stage (the dynamics), then those with no other
+            // neighbour (an initial row, or a dynamics row whose previous-stage entries
+            // are all fixed variables), each for a variable not defined yet; every other
+            // row is a leaf row.
+            for pass in 0..2 {
+                for &i in &nodes[k] {
+                    if is_var(i) || class[i] != u8::MAX {
+                        continue;
+                    }
+                    let mut own = adj[i].iter().copied().filter(|&j| st[j] == k);
+                    let (first, second) = (own.next(), own.next());
+                    let Some(target) = first.filter(|&j| second.is_none() && is_var(j)) else {
+                        continue;
+                    };
+                    let earlier = adj[i].len() > 1;
+                    if (pass == 0) != earlier {
+                        continue;
+                    }
                     for &j in &adj[i] {
-                        if j != own[0] && !(st[j] + 1 == k && prev_adjacent && is_var(j)) {
+                        if j != target && !(st[j] + 1 == k && prev_adjacent && is_var(j)) {
                             return fail(format!(
-                                "KKT row node {i} (stage {}) defines node {} and touches \
-                                 node {j} of stage {}",
-                                ids[k], own[0], stage[j]
+                                "KKT row node {i} (stage {}) defines node {target} and \
+                                 touches node {j} of stage {}",
+                                ids[k], stage[j]
                             ));
                         }
                     }
-                    if class[own[0]] == STATE {
-                        return fail(format!(
-                            "node {} of stage {} is defined by two rows",
-                            own[0], ids[k]
-                        ));
+                    if class[target] == STATE {
+                        if earlier {
+                            return fail(format!(
+                                "node {target} of stage {} is defined by two rows",
+                                ids[k]
+                            ));
+                        }
+                        continue;
                     }
-                    class[own[0]] = STATE;
+                    class[target] = STATE;
                     class[i] = DEF_ROW;
-                    states.push(own[0]);
+                    states.push(target);
                     def.push(i);
-                } else {
-                    if adj[i].iter().any(|&j| st[j] != k || !is_var(j)) {
-                        return fail(format!(
-                            "KKT row node {i} of stage {} touches another stage without \
-                             defining a state",
-                            ids[k]
-                        ));
-                    }
-                    class[i] = LEAF_ROW;
                 }
+            }
+            for &i in &nodes[k] {
+                if is_var(i) || class[i] != u8::MAX {
+                    continue;
+                }
+                if adj[i].iter().any(|&j| st[j] != k || !is_var(j)) {
+                    return fail(format!(
+                        "KKT row node {i} of stage {} touches another stage without \
+                         defining a state",
+                        ids[k]
+                    ));
+                }
+                class[i] = LEAF_ROW;
             }
             let mut inputs = Vec::new();
             let mut leaf_vars = Vec::new();
@@ -1071,17 +1087,7 @@ mod tests {
                                 KktMatrix::new(dim, ocp.nf, &ocp.hess, &ocp.jac, &[], None)
                                     .unwrap();
                             let ric = ocp.riccati();
-                            // a leaf row on x_0 alone cannot be told from its initial row
-                            let ambiguous =
-                                nx == 1 && !leaf_vars && nr > 0 && (nu == 0 || stages == 1);
-                            let mut ric = match ric {
-                                Ok(r) => r,
-                                Err(e) if ambiguous => {
-                                    assert!(e.to_string().contains("defined by two rows"), "{e}");
-                                    continue;
-                                }
-                                Err(e) => panic!("{trial}: {e}"),
-                            };
+                            let mut ric = ric.unwrap_or_else(|e| panic!("{trial}: {e}"));
                             assert_eq!(ric.backend().num_stages(), stages);
                             ocp.fill(&mut sparse, &mut st);
                             ric.values.copy_from_slice(&sparse.values);
@@ -1267,6 +1273,42 @@ mod tests {
                 xa.iter().zip(&xb).all(|(u, v)| u.to_bits() == v.to_bits()),
                 "trial {trial}: solutions differ"
             );
+        }
+    }
+
+    /// A defining row whose previous-stage entries are gone (the variables they were on
+    /// fixed, as the first input of `Q(s, a)`) still defines its state, so the recursion
+    /// takes the matrix without a fallback; the inertia is the dense one.
+    #[test]
+    fn a_defining_row_without_previous_stage_entries_still_defines_its_state() {
+        let mut st = 13u64;
+        let sh = Shape {
+            stages: 3,
+            nx: 2,
+            nu: 1,
+            nr: 2,
+            leaf_vars: true,
+        };
+        let mut ocp = pattern(sh);
+        // the first defining row of stage 1 loses its entries on stage 0
+        let (row, state) = ocp
+            .defining
+            .iter()
+            .copied()
+            .find(|&(r, _)| ocp.stage[r] == 1)
+            .unwrap();
+        let stage = ocp.stage.clone();
+        ocp.jac.retain(|&(r, c)| r != row || stage[c] == 1);
+        assert!(ocp.jac.contains(&(row, state)));
+        let mut ric = ocp.riccati().unwrap();
+        assert_eq!(ric.backend().stages[1].ns, sh.nx);
+        for trial in 0..5 {
+            ocp.fill(&mut ric, &mut st);
+            let FactorOutcome::Ok(inertia) = ric.factor() else {
+                panic!("{trial}: not factorised");
+            };
+            assert_eq!(ric.backend().fallbacks(), 0, "{trial}");
+            assert_eq!(inertia, dense_inertia(&ric), "{trial}");
         }
     }
 
